@@ -1,0 +1,1 @@
+"""The paper's experiments as command timelines, with their metrics and plots."""

@@ -1,0 +1,1 @@
+"""Simulation in Drake: the scene, the HOM controller system, the runner."""

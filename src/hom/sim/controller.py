@@ -1,0 +1,278 @@
+"""The HOM controller as a Drake system, updating at 500 Hz beside a 1 kHz simulation.
+
+Per update (DESIGN "The pipeline"):
+
+1. GCFs for each commanded finger from witness points (Methods B).
+2. References from the finger's sub-assembly; the anti-windup clamp of ``v_sep,ref``.
+3. The per-finger motion planner (eq. 2) gives ``u_ref``.
+4. ``u_ref`` is integrated into ``θ_ref``; inverse dynamics tracks ``θ_ref, u_ref``:
+   ``τ = M(q) (k_p (θ_ref − θ) + k_d (u_ref − u)) + C(q, v) − τ_g(q)`` on the finger joints.
+5. The palm's desired pose integrates the commanded palm body twist; stiff implicit PD
+   (SAP) tracks it, with gravity feed-forward.
+
+Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``actuation`` (out,
+the plant's full actuation vector), ``palm_desired_state`` (out, for the palm base PD).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import QueryObject
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from hom.commands import Command, Observation, Timeline
+from hom.gcf import gcf_from_witness
+from hom.planner import FingerPlanner, PlannerWeights, clamp_separation
+from hom.sim.queries import min_distance, witness_pair
+from hom.sim.scene import SceneInfo, finger_geometries
+from hom.spatial import adjoint, exp_twist, inv_T, rpy_from_rotation
+
+CONTROL_PERIOD = 0.002
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Inverse-dynamics gains (1/s^2, 1/s) and the anti-windup distance (m)."""
+
+    kp: float = 2500.0
+    kd: float = 100.0
+    antiwindup_distance: float = 0.003
+
+
+@dataclass
+class _Finger:
+    """Everything the loop needs about one finger, resolved once."""
+
+    number: int
+    name: str
+    body: object
+    frame: object
+    hand_pos: np.ndarray  # positions of its joints in the hand arrays
+    v_idx: np.ndarray  # its joints' columns in the plant's v
+    q_idx: np.ndarray
+    axis_B: np.ndarray
+    geom_ids: list
+    all_ids: list  # collision geometry of every link the finger moves
+    planner: FingerPlanner
+    healthy: np.ndarray
+
+
+@dataclass
+class StepLog:
+    """One controller update's record (per finger arrays keyed by finger number)."""
+
+    t: float
+    phase: str
+    q: np.ndarray
+    v: np.ndarray
+    theta_ref: np.ndarray
+    u_ref: np.ndarray
+    v_ref: dict[int, np.ndarray] = field(default_factory=dict)
+    v_meas: dict[int, np.ndarray] = field(default_factory=dict)
+    distance: dict[int, float] = field(default_factory=dict)
+    clearance: dict[int, float] = field(default_factory=dict)
+    object_twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    object_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+    solve_s: float = 0.0
+    update_s: float = 0.0
+
+
+class HomController(LeafSystem):
+    """Relative-contact-velocity control of a hand-object mechanism (paper Methods B-D)."""
+
+    def __init__(self, sim: SceneInfo, model: SceneInfo, timeline: Timeline,
+                 q_start: np.ndarray, weights: PlannerWeights | None = None,
+                 gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = ()):
+        super().__init__()
+        self.sim, self.model = sim, model
+        self.plant = model.plant
+        self.ctx = self.plant.CreateDefaultContext()
+        self.timeline = timeline
+        self.weights = weights or PlannerWeights.default()
+        self.gains = gains or ControllerGains()
+        self.watch = tuple(watch_fingers)
+        self.log: list[StepLog] = []
+        nx = self.plant.num_multibody_states()
+        if nx != sim.plant.num_multibody_states():
+            raise RuntimeError("controller model and simulation plant differ in state size")
+        self.nq, self.nv = self.plant.num_positions(), self.plant.num_velocities()
+        self.n_act = sim.plant.num_actuators()
+        self.hand_q = model.hand_q_idx
+        self.hand_v = model.hand_v_idx
+        self.palm_frame = model.palm_body.body_frame()
+        self.obj_body = model.object_body
+        self.obj_frame = self.obj_body.body_frame()
+        cfg = model.config
+        names = model.hand_joint_names
+        pos = {n: i for i, n in enumerate(names)}
+        lower = np.array([self.plant.GetJointByName(n, model.hand).position_lower_limits()[0]
+                          for n in names])
+        upper = np.array([self.plant.GetJointByName(n, model.hand).position_upper_limits()[0]
+                          for n in names])
+        self.lower, self.upper = lower, upper
+        healthy_all = np.clip(np.array([cfg.healthy.get(n, 0.0) for n in names]), lower, upper)
+        obj_ids = sim.plant.GetCollisionGeometriesForBody(sim.object_body)
+        self.obj_id = obj_ids[0]
+        self.fingers: list[_Finger] = []
+        for k, fi in enumerate(model.fingers, start=1):
+            hp = np.array([pos[j] for j in fi.joint_names])
+            body = self.plant.GetBodyByName(fi.body_name, model.hand)
+            all_ids = []
+            for bname in fi.bodies:
+                all_ids.extend(sim.plant.GetCollisionGeometriesForBody(
+                    sim.plant.GetBodyByName(bname, sim.hand)))
+            self.fingers.append(_Finger(
+                number=k, name=fi.name, body=body, frame=body.body_frame(), hand_pos=hp,
+                v_idx=fi.v_idx, q_idx=fi.q_idx, axis_B=fi.distal_axis_B,
+                geom_ids=finger_geometries(sim, fi.body_name), all_ids=all_ids,
+                planner=FingerPlanner(fi.lower, fi.upper, cfg.velocity_limit, CONTROL_PERIOD,
+                                      self.weights),
+                healthy=healthy_all[hp]))
+        self._weights_cache: dict[tuple[str, ...], PlannerWeights] = {}
+        self.q_start = np.asarray(q_start, float)
+        self.T_W_palm0 = model.T_W_palm0.GetAsMatrix4()
+
+        self.state_port = self.DeclareVectorInputPort("plant_state", nx)
+        self.query_port = self.DeclareAbstractInputPort(
+            "query", AbstractValue.Make(QueryObject()))
+        nh = len(names)
+        # Discrete state: [theta_ref (nh), u_ref (nh), tau (n_act), palm q_des (6), palm v_des (6)]
+        self._sl = {
+            "theta": slice(0, nh), "u": slice(nh, 2 * nh),
+            "tau": slice(2 * nh, 2 * nh + self.n_act),
+            "palm_q": slice(2 * nh + self.n_act, 2 * nh + self.n_act + 6),
+            "palm_v": slice(2 * nh + self.n_act + 6, 2 * nh + self.n_act + 12),
+        }
+        x0 = np.zeros(2 * nh + self.n_act + 12)
+        x0[self._sl["theta"]] = self.q_start[self.hand_q]
+        self._xd = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(CONTROL_PERIOD, 0.0, self._update)
+        self.DeclareVectorOutputPort("actuation", self.n_act, self._out_tau,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("palm_desired_state", 12, self._out_palm,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.T_palm_des = self.T_W_palm0.copy()
+        self.commanded: Command = Command()
+
+    # ------------------------------------------------------------------ outputs
+    def _out_tau(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._xd).value()[self._sl["tau"]])
+
+    def _out_palm(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state(self._xd).value()
+        output.SetFromVector(np.concatenate([x[self._sl["palm_q"]], x[self._sl["palm_v"]]]))
+
+    # ------------------------------------------------------------------ helpers
+    def weights_for(self, zero: tuple[str, ...]) -> PlannerWeights:
+        if zero not in self._weights_cache:
+            self._weights_cache[zero] = self.weights.with_zero(*zero) if zero else self.weights
+        return self._weights_cache[zero]
+
+    def _palm_coordinates(self, T_des: np.ndarray) -> np.ndarray:
+        T_rel = inv_T(self.T_W_palm0) @ T_des
+        r, p, y = rpy_from_rotation(T_rel[:3, :3])
+        return np.array([*T_rel[:3, 3], y, p, r])
+
+    # ------------------------------------------------------------------ the loop
+    def _update(self, context, discrete_state) -> EventStatus:
+        import time
+
+        t_wall = time.perf_counter()
+        t = context.get_time()
+        x = self.state_port.Eval(context)
+        query = self.query_port.Eval(context)
+        plant, ctx = self.plant, self.ctx
+        plant.SetPositionsAndVelocities(ctx, x)
+        q, v = x[: self.nq], x[self.nq:]
+        xd = discrete_state.get_mutable_vector(self._xd).get_mutable_value()
+        theta_ref = xd[self._sl["theta"]].copy()
+        u_ref = np.zeros_like(theta_ref)
+        theta = q[self.hand_q]
+
+        X_WP = plant.EvalBodyPoseInWorld(ctx, self.model.palm_body).GetAsMatrix4()
+        X_WO = plant.EvalBodyPoseInWorld(ctx, self.obj_body).GetAsMatrix4()
+        T_PW = inv_T(X_WP)
+        T_PB0 = T_PW @ X_WO
+        J0 = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self.obj_frame,
+                                               np.zeros(3), self.palm_frame, self.obj_frame)
+        V_PB0 = J0 @ v
+
+        # Distances (events, logging) before choosing the phase's command.
+        gcfs, witness = {}, {}
+        for f in self.fingers:
+            w = witness_pair(query, f.geom_ids, self.obj_id)
+            witness[f.number] = w
+        obs_fn = lambda tp: Observation(  # noqa: E731
+            t=t, t_phase=tp, distances={k: w.distance for k, w in witness.items()},
+            in_contact={k: w.distance <= 0.0 for k, w in witness.items()},
+            object_height=float(X_WO[2, 3]))
+        cmd = self.timeline.update(obs_fn, t)
+        self.commanded = cmd
+
+        rec = StepLog(t=t, phase=self.timeline.phase.name, q=q.copy(), v=v.copy(),
+                      theta_ref=theta_ref, u_ref=u_ref, object_twist=V_PB0.copy(),
+                      object_pose=X_WO)
+        t_solve = 0.0
+        for f in self.fingers:
+            fc = cmd.finger(f.number)
+            w = witness[f.number]
+            rec.distance[f.number] = w.distance
+            if fc.mode == "hold":
+                continue
+            X_WB1 = plant.EvalBodyPoseInWorld(ctx, f.body).GetAsMatrix4()
+            axis_W = X_WB1[:3, :3] @ f.axis_B
+            gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, axis_W, X_WB1, X_WO, w.distance)
+            gcfs[f.number] = gcf
+            T_PB1 = T_PW @ X_WB1
+            T_L1B1 = gcf.T_L1B1
+            T_L1B0 = gcf.T_L1B0(T_PB1, T_PB0)
+            J1 = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, f.frame,
+                                                   np.zeros(3), self.palm_frame, f.frame)
+            Ad1 = adjoint(T_L1B1)
+            Ad0 = adjoint(T_L1B0)
+            A = Ad1 @ J1[:, f.v_idx]
+            b = -Ad0 @ cmd.object_twist
+            v_ref = clamp_separation(fc.v_ref, w.distance, self.gains.antiwindup_distance)
+            ts = time.perf_counter()
+            u = f.planner.solve(A, b, v_ref, theta[f.hand_pos], f.healthy,
+                                self.weights_for(fc.zero_weights))
+            t_solve += time.perf_counter() - ts
+            u_ref[f.hand_pos] = u
+            rec.v_ref[f.number] = v_ref
+            rec.v_meas[f.number] = Ad1 @ (J1 @ v) - Ad0 @ V_PB0
+        for k in self.watch:
+            rec.clearance[k] = min_distance(query, self.fingers[k - 1].all_ids, self.obj_id)
+
+        theta_ref = np.clip(theta_ref + CONTROL_PERIOD * u_ref, self.lower, self.upper)
+        # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
+        M = plant.CalcMassMatrix(ctx)
+        Cv = plant.CalcBiasTerm(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+        hv = self.hand_v
+        a_des = self.gains.kp * (theta_ref - theta) + self.gains.kd * (u_ref - v[hv])
+        tau = np.zeros(self.n_act)
+        tau[self.model.hand_actuator_idx] = M[np.ix_(hv, hv)] @ a_des + Cv[hv] - tau_g[hv]
+        pv = self.model.palm_v_idx
+        tau[self.model.palm_actuator_idx] = Cv[pv] - tau_g[pv]
+
+        # Palm: integrate the commanded body twist into the desired pose.
+        palm_q_old = self._palm_coordinates(self.T_palm_des)
+        self.T_palm_des = self.T_palm_des @ exp_twist(cmd.palm_twist * CONTROL_PERIOD)
+        palm_q = self._palm_coordinates(self.T_palm_des)
+        palm_v = (palm_q - palm_q_old) / CONTROL_PERIOD
+
+        xd[self._sl["theta"]] = theta_ref
+        xd[self._sl["u"]] = u_ref
+        xd[self._sl["tau"]] = tau
+        xd[self._sl["palm_q"]] = palm_q
+        xd[self._sl["palm_v"]] = palm_v
+        rec.theta_ref, rec.u_ref = theta_ref, u_ref
+        rec.solve_s = t_solve
+        rec.update_s = time.perf_counter() - t_wall
+        self.log.append(rec)
+        return EventStatus.Succeeded()
+

@@ -1,0 +1,108 @@
+"""Build the diagram (scene + HOM controller), run it, and time it."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from hom.commands import Timeline
+from hom.errors import HomError
+from hom.hands.config import HandConfig
+from hom.objects.cylinder import CylinderSpec
+from hom.planner import PlannerWeights
+from hom.sim.controller import ControllerGains, HomController
+from hom.sim.scene import ContactSettings, SceneInfo, build_scene, object_pose_on_table
+
+
+@dataclass
+class Run:
+    """A built, ready-to-simulate run."""
+
+    diagram: object
+    simulator: Simulator
+    sim: SceneInfo
+    model: SceneInfo
+    controller: HomController
+    cameras: list
+
+
+def palm_start_pose(config: HandConfig, cylinder: CylinderSpec) -> RigidTransform:
+    """The palm's world pose at the pregrasp (the cylinder standing on the table)."""
+    if config.pregrasp is None:
+        raise HomError(f"{config.path}: no 'pregrasp' section; generate one with "
+                       f"`hom hand init` or `hom hand pregrasp {config.path}`")
+    X_OP = RigidTransform(RollPitchYaw(config.pregrasp.palm_rpy), config.pregrasp.palm_xyz)
+    return object_pose_on_table(cylinder).multiply(X_OP)
+
+
+def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec | None = None,
+              settings: ContactSettings | None = None, weights: PlannerWeights | None = None,
+              gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = (),
+              hand_path: list[str] | None = None, cameras=()) -> Run:
+    """The simulation diagram for one hand, object and timeline."""
+    from hom.sim.render import add_camera
+    from hom.sim.scene import set_initial_state
+
+    cylinder = cylinder or CylinderSpec()
+    X_WP0 = palm_start_pose(config, cylinder)
+    builder = DiagramBuilder()
+    sim = build_scene(builder, config, X_WP0, cylinder, settings, hand_path)
+    model = build_scene(None, config, X_WP0, cylinder, settings, hand_path, with_geometry=False)
+    plant = sim.plant
+    q_start_ctx = plant.CreateDefaultContext()
+    q_hand = dict(config.healthy)
+    q_hand.update(config.pregrasp.joints)
+    for name, val in q_hand.items():
+        if plant.HasJointNamed(name, sim.hand):
+            j = plant.GetJointByName(name, sim.hand)
+            lo, hi = j.position_lower_limits()[0], j.position_upper_limits()[0]
+            q = plant.GetPositions(q_start_ctx)
+            q[j.position_start()] = float(np.clip(val, lo, hi))
+            plant.SetPositions(q_start_ctx, q)
+    plant.SetFreeBodyPose(q_start_ctx, sim.object_body, object_pose_on_table(cylinder))
+    q_start = plant.GetPositions(q_start_ctx)
+    ctrl = builder.AddSystem(HomController(sim, model, timeline, q_start, weights, gains,
+                                           watch_fingers))
+    ctrl.set_name("hom_controller")
+    builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
+    builder.Connect(sim.scene_graph.get_query_output_port(), ctrl.GetInputPort("query"))
+    builder.Connect(ctrl.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    builder.Connect(ctrl.GetOutputPort("palm_desired_state"),
+                    plant.get_desired_state_input_port(sim.palm_base))
+    cams = [add_camera(builder, sim.scene_graph, X) for X in cameras]
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ctx = simulator.get_mutable_context()
+    set_initial_state(sim, ctx, q_hand)
+    simulator.Initialize()
+    return Run(diagram, simulator, sim, model, ctrl, cams)
+
+
+def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
+            on_chunk=None, chunk: float = 0.1) -> float:
+    """Simulate until ``t_end`` or the timeline's end; return the wall time spent."""
+    sim = run.simulator
+    t0 = time.perf_counter()
+    show = progress and sys.stderr.isatty()
+    while sim.get_context().get_time() < t_end - 1e-9:
+        t_next = min(t_end, sim.get_context().get_time() + chunk)
+        sim.AdvanceTo(t_next)
+        if on_chunk is not None:
+            on_chunk(run)
+        if show:
+            frac = t_next / t_end
+            bar = "#" * int(30 * frac)
+            rtf = t_next / max(time.perf_counter() - t0, 1e-9)
+            sys.stderr.write(f"\r{label} [{bar:<30}] {t_next:5.2f}/{t_end:.2f} s  rtf {rtf:4.2f}")
+            sys.stderr.flush()
+        if run.controller.timeline.finished:
+            break
+    if show:
+        sys.stderr.write("\n")
+    return time.perf_counter() - t0
