@@ -60,6 +60,9 @@ class FingerCommand:
                    zero_weights=tuple(d.get("zero_weights", ())))
 
 
+HOLD = FingerCommand()
+
+
 @dataclass(frozen=True)
 class Command:
     """The whole command value at one instant (fingers are numbered from 1, thumb first)."""
@@ -77,7 +80,7 @@ class Command:
 
     def finger(self, k: int) -> FingerCommand:
         """Finger ``k``'s command (``hold`` if none is given)."""
-        return self.fingers.get(k, FingerCommand())
+        return self.fingers.get(k, HOLD)
 
     def with_finger(self, k: int, fc: FingerCommand) -> Command:
         fingers = dict(self.fingers)

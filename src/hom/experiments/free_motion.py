@@ -26,8 +26,10 @@ REST_S = 0.2
 FINGER = 2
 
 
-def timeline(half: float = HALF_S, rest: float = REST_S) -> Timeline:
+def timeline(half: float | None = None, rest: float | None = None) -> Timeline:
     """Settle, then a doublet on each component of finger 2's ``V^b_L0L1,ref``."""
+    half = HALF_S if half is None else half
+    rest = REST_S if rest is None else rest
     hold = Command()
     free_zero = Command(fingers={FINGER: FingerCommand(mode="free")})
     phases = [Phase("settle", hold, SETTLE_S)]

@@ -99,11 +99,11 @@ def palm_directions(kin: _Kin, config: HandConfig, healthy: np.ndarray):
 
 
 def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
-                     clearance: float = 0.010, grasp_below_top: float = 0.022,
+                     clearance: float = 0.012, grasp_below_top: float = 0.022,
                      hand_path=None) -> PregraspResult:
     """Solve for a pregrasp near pinching the cylinder with fingers 1 and 2."""
     cylinder = cylinder or CylinderSpec()
-    other_clearance = 0.4 * clearance
+    other_clearance = 0.6 * clearance
     kin = _Kin(config, cylinder, hand_path)
     info = kin.info
     names = info.hand_joint_names

@@ -201,16 +201,14 @@ class HomController(LeafSystem):
                                                np.zeros(3), self.palm_frame, self.obj_frame)
         V_PB0 = J0 @ v
 
-        # Distances (events, logging) before choosing the phase's command.
-        gcfs, witness = {}, {}
-        for f in self.fingers:
-            w = witness_pair(query, f.geom_ids, self.obj_id)
-            witness[f.number] = w
+        # Witness pairs are computed on demand: for commanded fingers, and for the fingers a
+        # phase condition asks about.
+        witness = _LazyWitness(query, self.fingers, self.obj_id)
         obs_fn = lambda tp: Observation(  # noqa: E731
-            t=t, t_phase=tp, distances={k: w.distance for k, w in witness.items()},
-            in_contact={k: w.distance <= 0.0 for k, w in witness.items()},
+            t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
             object_height=float(X_WO[2, 3]))
         cmd = self.timeline.update(obs_fn, t)
+        gcfs = {}
         self.commanded = cmd
 
         rec = StepLog(t=t, phase=self.timeline.phase.name, q=q.copy(), v=v.copy(),
@@ -219,10 +217,10 @@ class HomController(LeafSystem):
         t_solve = 0.0
         for f in self.fingers:
             fc = cmd.finger(f.number)
-            w = witness[f.number]
-            rec.distance[f.number] = w.distance
             if fc.mode == "hold":
                 continue
+            w = witness[f.number]
+            rec.distance[f.number] = w.distance
             X_WB1 = plant.EvalBodyPoseInWorld(ctx, f.body).GetAsMatrix4()
             axis_W = X_WB1[:3, :3] @ f.axis_B
             gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, axis_W, X_WB1, X_WO, w.distance)
@@ -276,3 +274,31 @@ class HomController(LeafSystem):
         self.log.append(rec)
         return EventStatus.Succeeded()
 
+
+
+class _LazyWitness:
+    """Witness pairs per finger number, each computed at most once per update."""
+
+    def __init__(self, query, fingers: list[_Finger], obj_id):
+        self.query, self.fingers, self.obj_id = query, fingers, obj_id
+        self._cache: dict = {}
+        self.distances = _View(self, lambda w: w.distance)
+        self.contacts = _View(self, lambda w: w.distance <= 0.0)
+
+    def __getitem__(self, k: int):
+        if k not in self._cache:
+            self._cache[k] = witness_pair(self.query, self.fingers[k - 1].geom_ids, self.obj_id)
+        return self._cache[k]
+
+
+class _View:
+    """A read-only mapping finger number -> some property of its witness pair."""
+
+    def __init__(self, lazy: _LazyWitness, fn):
+        self.lazy, self.fn = lazy, fn
+
+    def __getitem__(self, k: int):
+        return self.fn(self.lazy[k])
+
+    def get(self, k: int, default=None):
+        return self[k] if 1 <= k <= len(self.lazy.fingers) else default

@@ -49,6 +49,9 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     from hom.sim.render import add_camera
     from hom.sim.scene import set_initial_state
 
+    from hom.hands.search import require_description
+
+    require_description(config, hand_path)
     cylinder = cylinder or CylinderSpec()
     X_WP0 = palm_start_pose(config, cylinder)
     builder = DiagramBuilder()

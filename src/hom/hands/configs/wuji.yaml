@@ -41,19 +41,19 @@ healthy:
   finger5_joint2: 0.0
   finger5_joint3: 0.6
   finger5_joint4: 0.5
-pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 10.0, 10.0 mm)
+pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 12.2, 12.2 mm)
   palm_in_object:   # palm pose in the cylinder frame (centre, z up)
-    xyz: [-0.049399, 0.040386, 0.135635]
+    xyz: [-0.059173, 0.047127, 0.108542]
     rpy: [3.097614, -0.101158, 0.000580]
   joints:
-    finger1_joint1: 0.54229
-    finger1_joint2: 0.46066
-    finger1_joint3: -0.03327
-    finger1_joint4: 0.63161
-    finger2_joint1: 0.73449
-    finger2_joint2: -0.41960
-    finger2_joint3: 1.56936
-    finger2_joint4: 0.52062
+    finger1_joint1: 0.50917
+    finger1_joint2: 0.25683
+    finger1_joint3: 0.09941
+    finger1_joint4: -0.19924
+    finger2_joint1: 1.28986
+    finger2_joint2: -0.14404
+    finger2_joint3: 1.28816
+    finger2_joint4: -0.17755
     finger3_joint1: 0.60000
     finger3_joint2: 0.00000
     finger3_joint3: 0.60000
