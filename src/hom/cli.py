@@ -21,6 +21,7 @@ from hom.errors import HomError
 
 EXPERIMENTS = {
     "free-motion": "hom.experiments.free_motion",
+    "pinch-twist": "hom.experiments.pinch_twist",
 }
 
 
@@ -33,8 +34,7 @@ def _experiment(name: str):
 
 
 def cmd_hands(args) -> int:
-    from hom.hands.search import builtin_hand_names, hand_search_path, load_hand, \
-        locate_description
+    from hom.hands.search import builtin_hand_names, hand_search_path, load_hand, locate_description
 
     print(f"hand search path: {[str(p) for p in hand_search_path(args.hand_path)] or '(empty)'}")
     for name in builtin_hand_names():

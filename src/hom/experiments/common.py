@@ -78,3 +78,49 @@ def plot_tracking(path: Path, t: np.ndarray, ref: np.ndarray, meas: np.ndarray, 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def doublet_phases(make_command, prefix: str = "", half: float = 0.5, rest: float = 0.2,
+                   first_negative: tuple[str, ...] = ()):
+    """A + then − step (− then + for keys in ``first_negative``) on each twist component.
+
+    ``make_command(v6)`` builds the phase's command from the stepped 6-vector. Phases are
+    named ``{prefix}{key}{sign}{j}`` and ``{prefix}rest_{key}``.
+    """
+    from hom.commands import Phase
+
+    phases = []
+    for k, key in enumerate(TWIST_KEYS):
+        sign = -1.0 if key in first_negative else 1.0
+        for j, s in enumerate((sign, -sign)):
+            v = np.zeros(6)
+            v[k] = s * step_magnitude(k)
+            phases.append(Phase(f"{prefix}{key}{'+' if s > 0 else '-'}{j}", make_command(v),
+                                half))
+        phases.append(Phase(f"{prefix}rest_{key}", make_command(np.zeros(6)), rest))
+    return phases
+
+
+def step_tracking(phase: np.ndarray, ref: np.ndarray, meas: np.ndarray, prefix: str = ""):
+    """Per axis: RMSE over its window / step magnitude, and per step the sign check.
+
+    Returns ``(rmse_ratio, sign_ok_per_axis, notes)``.
+    """
+    rmse, ok, notes = {}, {}, []
+    for k, key in enumerate(TWIST_KEYS):
+        mask = np.array([p.startswith(prefix + key) for p in phase])
+        ok[key] = bool(mask.any())
+        if not mask.any():
+            notes.append(f"axis {key}: no samples")
+            continue
+        err = meas[mask, k] - ref[mask, k]
+        rmse[key] = float(np.sqrt(np.mean(err**2)) / step_magnitude(k))
+        for p in sorted(set(phase[mask])):
+            m = phase == p
+            want = float(np.sign(ref[m, k]).mean())
+            got = float(meas[m, k].mean())
+            if want == 0 or np.sign(got) != np.sign(want):
+                ok[key] = False
+                notes.append(f"step {p}: mean measured {got:+.4f} against reference sign "
+                             f"{want:+.0f}")
+    return rmse, ok, notes

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hom.commands import TWIST_KEYS, Command, FingerCommand, Phase, Timeline
-from hom.experiments.common import Result, plot_tracking, step_magnitude
+from hom.commands import Command, FingerCommand, Phase, Timeline
+from hom.experiments.common import Result, doublet_phases, plot_tracking, step_tracking
 from hom.hands.config import HandConfig
 from hom.sim.runner import advance, build_run
 
@@ -30,47 +30,23 @@ def timeline(half: float | None = None, rest: float | None = None) -> Timeline:
     """Settle, then a doublet on each component of finger 2's ``V^b_L0L1,ref``."""
     half = HALF_S if half is None else half
     rest = REST_S if rest is None else rest
-    hold = Command()
-    free_zero = Command(fingers={FINGER: FingerCommand(mode="free")})
-    phases = [Phase("settle", hold, SETTLE_S)]
-    for k, key in enumerate(TWIST_KEYS):
-        sign = -1.0 if key == "vx" else 1.0
-        for j, s in enumerate((sign, -sign)):
-            v = np.zeros(6)
-            v[k] = s * step_magnitude(k)
-            phases.append(Phase(f"{key}{'+' if s > 0 else '-'}{j}",
-                                Command(fingers={FINGER: FingerCommand(mode="free", v_ref=v)}),
-                                half))
-        phases.append(Phase(f"rest_{key}", free_zero, rest))
-    return Timeline(phases)
+
+    def command(v: np.ndarray) -> Command:
+        return Command(fingers={FINGER: FingerCommand(mode="free", v_ref=v)})
+
+    return Timeline([Phase("settle", Command(), SETTLE_S),
+                     *doublet_phases(command, half=half, rest=rest, first_negative=("vx",))])
 
 
-def metrics_from_log(log, tl: Timeline) -> tuple[dict, bool, list[str]]:
+def metrics_from_log(log) -> tuple[dict, bool, list[str]]:
     """``rmse_ratio`` per axis, the sign check per step and the minimum clearance."""
-    t = np.array([r.t for r in log])
     phase = np.array([r.phase for r in log])
     ref = np.array([r.v_ref.get(FINGER, np.zeros(6)) for r in log])
     meas = np.array([r.v_meas.get(FINGER, np.zeros(6)) for r in log])
-    rmse, signs_ok, notes = {}, True, []
-    for k, key in enumerate(TWIST_KEYS):
-        mask = np.array([p.startswith(key) and not p.startswith("rest") for p in phase])
-        if not mask.any():
-            signs_ok = False
-            notes.append(f"axis {key}: no samples")
-            continue
-        err = meas[mask, k] - ref[mask, k]
-        rmse[key] = float(np.sqrt(np.mean(err**2)) / step_magnitude(k))
-        for p in sorted({p for p in phase[mask]}):
-            m = phase == p
-            want = np.sign(ref[m, k]).mean()
-            got = meas[m, k].mean()
-            if np.sign(got) != np.sign(want) or want == 0:
-                signs_ok = False
-                notes.append(f"step {p}: mean measured {got:+.4f} against reference sign {want:+.0f}")
+    rmse, ok, notes = step_tracking(phase, ref, meas)
     clear = [r.clearance.get(FINGER) for r in log if FINGER in r.clearance]
     min_clear = float(min(clear)) if clear else float("nan")
-    del t
-    return {"rmse_ratio": rmse, "min_clearance_m": min_clear}, signs_ok, notes
+    return {"rmse_ratio": rmse, "min_clearance_m": min_clear}, all(ok.values()), notes
 
 
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
@@ -82,7 +58,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     t_end = tl.total_duration
     wall = advance(r, t_end, progress=progress, label=f"{NAME} {config.name}")
     log = r.controller.log
-    metrics, signs_ok, notes = metrics_from_log(log, tl)
+    metrics, signs_ok, notes = metrics_from_log(log)
     sim_time = float(r.simulator.get_context().get_time())
     completed = sim_time >= t_end - 1e-6
     touched = not metrics["min_clearance_m"] > 0.0

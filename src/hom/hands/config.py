@@ -22,7 +22,7 @@ from hom.errors import HomError
 
 @dataclass(frozen=True)
 class FingerConfig:
-    """One finger: its name, its finger body (the GCF ``L1`` link) and its joints, proximal first."""
+    """One finger: name, finger body (the GCF ``L1`` link) and joints, proximal first."""
 
     name: str
     body: str
@@ -55,6 +55,7 @@ class HandConfig:
     pregrasp: Pregrasp | None = None
     effort_limit: float = 2.0
     velocity_limit: float = 6.0
+    armature: float = 1e-3
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -79,7 +80,8 @@ def _require(data: dict, key: str, path: Path, kind: type | tuple[type, ...]) ->
         raise HomError(f"{path}: missing key '{key}'; add it (see docs/hands.md for the schema)")
     value = data[key]
     if not isinstance(value, kind):
-        raise HomError(f"{path}: '{key}' must be a {getattr(kind, '__name__', kind)}, got {value!r}")
+        kind_name = getattr(kind, "__name__", kind)
+        raise HomError(f"{path}: '{key}' must be a {kind_name}, got {value!r}")
     return value
 
 
@@ -108,13 +110,15 @@ def _triple(value: Any, path: Path, what: str) -> tuple[float, float, float]:
 def parse_hand_config(data: Any, path: Path) -> HandConfig:
     """Validate a loaded YAML document and build a :class:`HandConfig`."""
     if not isinstance(data, dict):
-        raise HomError(f"{path}: a hand config must be a YAML mapping (name, description, palm, ...)")
+        raise HomError(f"{path}: a hand config must be a YAML mapping "
+                       "(name, description, palm, fingers, ...)")
     name = str(_require(data, "name", path, str))
     description = str(_require(data, "description", path, str))
     palm = str(_require(data, "palm", path, str))
     raw_fingers = _require(data, "fingers", path, list)
     if len(raw_fingers) < 2:
-        raise HomError(f"{path}: 'fingers' lists {len(raw_fingers)} finger(s); a hand needs two or more")
+        raise HomError(f"{path}: 'fingers' lists {len(raw_fingers)} finger(s); "
+                       "a hand needs two or more")
     fingers = []
     for i, f in enumerate(raw_fingers, start=1):
         if not isinstance(f, dict):
@@ -148,12 +152,13 @@ def parse_hand_config(data: Any, path: Path) -> HandConfig:
             palm_rpy=_triple(pio.get("rpy", (0, 0, 0)), path, "pregrasp.palm_in_object.rpy"),
         )
     known = {"name", "description", "palm", "fingers", "healthy", "pregrasp",
-             "effort_limit", "velocity_limit"}
+             "effort_limit", "velocity_limit", "armature"}
     return HandConfig(
         name=name, path=path, description=description, palm=palm, fingers=tuple(fingers),
         healthy=healthy, pregrasp=pregrasp,
         effort_limit=float(data.get("effort_limit", 2.0)),
         velocity_limit=float(data.get("velocity_limit", 6.0)),
+        armature=float(data.get("armature", 1e-3)),
         extra={k: v for k, v in data.items() if k not in known},
     )
 

@@ -25,11 +25,12 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from hom.commands import Command, Observation, Timeline
-from hom.gcf import gcf_from_witness
+from hom.gcf import SEP, gcf_from_witness
 from hom.planner import FingerPlanner, PlannerWeights, clamp_separation
-from hom.sim.queries import min_distance, witness_pair
+from hom.sim.queries import finger_contact_patches, min_distance, witness_pair
 from hom.sim.scene import SceneInfo, finger_geometries
 from hom.spatial import adjoint, exp_twist, inv_T, rpy_from_rotation
+from hom.subassembly import equal_pinch_force, fingers_in, shared_separation
 
 CONTROL_PERIOD = 0.002
 
@@ -41,6 +42,9 @@ class ControllerGains:
     kp: float = 2500.0
     kd: float = 100.0
     antiwindup_distance: float = 0.003
+    contact_query_distance: float = 0.002  # compute contact patches below this distance
+    impedance_engage_distance: float = 0.006  # a force command acts below this distance
+    k_impedance: float = 400.0  # N/m: force = k (reference penetration - penetration)
 
 
 @dataclass
@@ -75,6 +79,8 @@ class StepLog:
     v_meas: dict[int, np.ndarray] = field(default_factory=dict)
     distance: dict[int, float] = field(default_factory=dict)
     clearance: dict[int, float] = field(default_factory=dict)
+    contact: dict[int, bool] = field(default_factory=dict)
+    force: dict[int, float] = field(default_factory=dict)
     object_twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
     object_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     solve_s: float = 0.0
@@ -157,6 +163,7 @@ class HomController(LeafSystem):
                                      prerequisites_of_calc={self.xd_ticket()})
         self.T_palm_des = self.T_W_palm0.copy()
         self.commanded: Command = Command()
+        self.surfaces = None  # optional closest-point structures (hom.sim.surfaces)
 
     # ------------------------------------------------------------------ outputs
     def _out_tau(self, context, output: BasicVector) -> None:
@@ -176,6 +183,56 @@ class HomController(LeafSystem):
         T_rel = inv_T(self.T_W_palm0) @ T_des
         r, p, y = rpy_from_rotation(T_rel[:3, :3])
         return np.array([*T_rel[:3, 3], y, p, r])
+
+    def _contact_gcf(self, f: _Finger, patch, w, X_WB1, X_WO, axis_W):
+        """GCFs in contact (Methods B): from the centre of pressure of the contact surface.
+
+        The origins are the points of each body's surface closest to the CoP, the normals
+        point from the CoP to them; at (near) zero penetration, the surface normal.
+        """
+        cop = patch.cop_W
+        p1, p0 = w.p_W1, w.p_W0
+        if self.surfaces is not None:
+            p1, p0 = self.surfaces.closest_points(f.number, cop, X_WB1, X_WO)
+        d1 = p1 - cop
+        n1 = d1 / np.linalg.norm(d1) if np.linalg.norm(d1) > 1e-5 else -patch.normal_W
+        if n1 @ -patch.normal_W < 0.0:  # numerical edge: keep the finger's normal inward
+            n1 = -patch.normal_W
+        gcf = gcf_from_witness(p1, p0, n1, axis_W, X_WB1, X_WO, w.distance, in_contact=True)
+        return gcf, p1, n1
+
+    def _jac_point(self, f: _Finger, p_W: np.ndarray) -> np.ndarray:
+        """Translational Jacobian (world) of a point fixed to the finger body, finger columns."""
+        X_BW = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).inverse()
+        p_B = X_BW.multiply(p_W)
+        Jv = self.plant.CalcJacobianTranslationalVelocity(
+            self.ctx, JacobianWrtVariable.kV, f.frame, p_B, self.plant.world_frame(),
+            self.plant.world_frame())
+        return Jv[:, f.v_idx]
+
+    def _impedance(self, imp, forces, theta, theta_ref) -> np.ndarray:
+        """Joint torques of the impedance controller: force ``F`` at ``C1`` along its normal."""
+        tau = np.zeros(len(self.hand_q))
+        for k, (_, p_W, n_W) in imp.items():
+            f = self.fingers[k - 1]
+            Jv = self._jac_point(f, p_W)
+            tau[f.hand_pos] += Jv.T @ (forces[k] * n_W)
+        return tau
+
+    def _release_normal(self, imp, theta, theta_ref) -> None:
+        """Remove the normal component of the joint tracking error of fingers under impedance.
+
+        So the inverse-dynamics PD does not fight the impedance force along ``C1``'s normal;
+        tangential motion stays position-controlled.
+        """
+        for k, (_, p_W, n_W) in imp.items():
+            f = self.fingers[k - 1]
+            g = self._jac_point(f, p_W).T @ n_W
+            gg = g @ g
+            if gg < 1e-12:
+                continue
+            err = theta_ref[f.hand_pos] - theta[f.hand_pos]
+            theta_ref[f.hand_pos] -= g * ((g @ err) / gg)
 
     # ------------------------------------------------------------------ the loop
     def _update(self, context, discrete_state) -> EventStatus:
@@ -208,23 +265,35 @@ class HomController(LeafSystem):
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
             object_height=float(X_WO[2, 3]))
         cmd = self.timeline.update(obs_fn, t)
-        gcfs = {}
         self.commanded = cmd
 
         rec = StepLog(t=t, phase=self.timeline.phase.name, q=q.copy(), v=v.copy(),
                       theta_ref=theta_ref, u_ref=u_ref, object_twist=V_PB0.copy(),
                       object_pose=X_WO)
+        active = [f for f in self.fingers if cmd.finger(f.number).mode != "hold"]
+        # Hydroelastic contact patches, only when a commanded finger is near the object.
+        patches = {}
+        if any(witness[f.number].distance < self.gains.contact_query_distance for f in active):
+            patches = finger_contact_patches(
+                query, {f.number: set(f.geom_ids) for f in active}, self.obj_id)
+        pinch = fingers_in(cmd, "pinch")
+        v_sep_shared = shared_separation(cmd, "pinch")
         t_solve = 0.0
-        for f in self.fingers:
+        imp: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        for f in active:
             fc = cmd.finger(f.number)
-            if fc.mode == "hold":
-                continue
             w = witness[f.number]
             rec.distance[f.number] = w.distance
             X_WB1 = plant.EvalBodyPoseInWorld(ctx, f.body).GetAsMatrix4()
             axis_W = X_WB1[:3, :3] @ f.axis_B
-            gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, axis_W, X_WB1, X_WO, w.distance)
-            gcfs[f.number] = gcf
+            patch = patches.get(f.number)
+            in_contact = patch is not None
+            if in_contact:
+                gcf, p_act_W, n_W = self._contact_gcf(f, patch, w, X_WB1, X_WO, axis_W)
+            else:
+                gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, axis_W, X_WB1, X_WO, w.distance)
+                p_act_W, n_W = w.p_W1, w.n_W
+            rec.contact[f.number] = in_contact
             T_PB1 = T_PW @ X_WB1
             T_L1B1 = gcf.T_L1B1
             T_L1B0 = gcf.T_L1B0(T_PB1, T_PB0)
@@ -233,8 +302,18 @@ class HomController(LeafSystem):
             Ad1 = adjoint(T_L1B1)
             Ad0 = adjoint(T_L1B0)
             A = Ad1 @ J1[:, f.v_idx]
-            b = -Ad0 @ cmd.object_twist
-            v_ref = clamp_separation(fc.v_ref, w.distance, self.gains.antiwindup_distance)
+            V0_ref = cmd.object_twist
+            b = -Ad0 @ V0_ref
+            v_ref = fc.v_ref
+            if fc.mode == "pinch" and v_sep_shared is not None:
+                v_ref = v_ref.copy()
+                v_ref[SEP] = v_sep_shared
+            if in_contact or fc.force > 0.0:
+                # The normal direction belongs to the impedance controller.
+                v_ref = v_ref.copy()
+                v_ref[SEP] = 0.0
+            else:
+                v_ref = clamp_separation(v_ref, w.distance, self.gains.antiwindup_distance)
             ts = time.perf_counter()
             u = f.planner.solve(A, b, v_ref, theta[f.hand_pos], f.healthy,
                                 self.weights_for(fc.zero_weights))
@@ -242,10 +321,17 @@ class HomController(LeafSystem):
             u_ref[f.hand_pos] = u
             rec.v_ref[f.number] = v_ref
             rec.v_meas[f.number] = Ad1 @ (J1 @ v) - Ad0 @ V_PB0
+            if fc.force > 0.0 and w.distance < self.gains.impedance_engage_distance:
+                pen = max(0.0, -w.distance)
+                F = self.gains.k_impedance * max(0.0, fc.force - pen)
+                imp[f.number] = (F, p_act_W, n_W)
         for k in self.watch:
             rec.clearance[k] = min_distance(query, self.fingers[k - 1].all_ids, self.obj_id)
+        forces = equal_pinch_force({k: v_[0] for k, v_ in imp.items()}, pinch)
+        rec.force = forces
 
         theta_ref = np.clip(theta_ref + CONTROL_PERIOD * u_ref, self.lower, self.upper)
+        self._release_normal(imp, theta, theta_ref)
         # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
         M = plant.CalcMassMatrix(ctx)
         Cv = plant.CalcBiasTerm(ctx)
@@ -253,7 +339,9 @@ class HomController(LeafSystem):
         hv = self.hand_v
         a_des = self.gains.kp * (theta_ref - theta) + self.gains.kd * (u_ref - v[hv])
         tau = np.zeros(self.n_act)
-        tau[self.model.hand_actuator_idx] = M[np.ix_(hv, hv)] @ a_des + Cv[hv] - tau_g[hv]
+        tau_hand = M[np.ix_(hv, hv)] @ a_des + Cv[hv] - tau_g[hv]
+        tau_hand += self._impedance(imp, forces, theta, theta_ref)
+        tau[self.model.hand_actuator_idx] = tau_hand
         pv = self.model.palm_v_idx
         tau[self.model.palm_actuator_idx] = Cv[pv] - tau_g[pv]
 

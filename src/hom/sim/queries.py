@@ -45,3 +45,79 @@ def witness_pair(query, finger_ids, object_id) -> WitnessPair:
 def min_distance(query, ids, object_id) -> float:
     """The smallest signed distance between any of ``ids`` and the object."""
     return min(query.ComputeSignedDistancePairClosestPoints(g, object_id).distance for g in ids)
+
+
+@dataclass
+class ContactPatch:
+    """A finger's hydroelastic contact with the object: centre of pressure and size."""
+
+    cop_W: np.ndarray
+    normal_W: np.ndarray  # area-weighted face normal, pointing out of the object (toward finger)
+    area: float
+    n_faces: int
+    force_index: float  # ∫ p dA (N), the normal force the pressure field alone implies
+
+
+def centre_of_pressure(surface, finger_side_is_M: bool) -> ContactPatch:
+    """Pressure-weighted centroid of a hydroelastic contact surface's faces (Methods B).
+
+    Drake exposes faces, their areas and the pressure field, not the centre of pressure. For a
+    linear field on a face the face's mean pressure is its value at the centroid, so
+    ``CoP = Σ A_f p(c_f) c_f / Σ A_f p(c_f)``.
+    """
+    if surface.is_triangle():
+        mesh, field = surface.tri_mesh_W(), surface.tri_e_MN()
+    else:
+        mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
+    n = mesh.num_elements()
+    acc = np.zeros(3)
+    nacc = np.zeros(3)
+    wsum = area = 0.0
+    for f in range(n):
+        c = mesh.element_centroid(f)
+        a = mesh.area(f)
+        p = max(field.EvaluateCartesian(f, c), 0.0)
+        w = a * p
+        acc += w * c
+        nacc += a * mesh.face_normal(f)
+        wsum += w
+        area += a
+    cop = acc / wsum if wsum > 0 else np.asarray(mesh.centroid(), float)
+    # Drake's face normals point out of N into M; orient them out of the object.
+    nrm = nacc / (np.linalg.norm(nacc) or 1.0)
+    if not finger_side_is_M:
+        nrm = -nrm
+    return ContactPatch(cop, nrm, float(area), int(n), float(wsum))
+
+
+def finger_contact_patches(query, finger_ids: dict[int, set], object_id) -> dict:
+    """Per finger number, the merged contact patch with the object (fingers without contact absent).
+
+    One ``ComputeContactSurfaces`` call serves every finger; a finger body with several
+    geometries in contact merges them, weighted by their pressure integrals.
+    """
+    from pydrake.geometry import HydroelasticContactRepresentation
+
+    surfaces = query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
+    owner = {gid: k for k, ids in finger_ids.items() for gid in ids}
+    merged: dict[int, list[ContactPatch]] = {}
+    for s in surfaces:
+        m, n = s.id_M(), s.id_N()
+        if m == object_id and n in owner:
+            k, finger_is_m = owner[n], False
+        elif n == object_id and m in owner:
+            k, finger_is_m = owner[m], True
+        else:
+            continue
+        # Normals point out of N into M: out of the object when the object is N.
+        patch = centre_of_pressure(s, finger_side_is_M=finger_is_m)
+        merged.setdefault(k, []).append(patch)
+    out = {}
+    for k, patches in merged.items():
+        w = np.array([max(p.force_index, 1e-12) for p in patches])
+        cop = sum(wi * p.cop_W for wi, p in zip(w, patches, strict=True)) / w.sum()
+        nrm = sum(wi * p.normal_W for wi, p in zip(w, patches, strict=True))
+        nrm = nrm / (np.linalg.norm(nrm) or 1.0)
+        out[k] = ContactPatch(cop, nrm, sum(p.area for p in patches),
+                              sum(p.n_faces for p in patches), float(w.sum()))
+    return out

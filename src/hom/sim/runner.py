@@ -44,12 +44,12 @@ def palm_start_pose(config: HandConfig, cylinder: CylinderSpec) -> RigidTransfor
 def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec | None = None,
               settings: ContactSettings | None = None, weights: PlannerWeights | None = None,
               gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = (),
-              hand_path: list[str] | None = None, cameras=()) -> Run:
+              hand_path: list[str] | None = None, cameras=(),
+              align_object_to_pinch: tuple[int, int] | None = None) -> Run:
     """The simulation diagram for one hand, object and timeline."""
+    from hom.hands.search import require_description
     from hom.sim.render import add_camera
     from hom.sim.scene import set_initial_state
-
-    from hom.hands.search import require_description
 
     require_description(config, hand_path)
     cylinder = cylinder or CylinderSpec()
@@ -83,6 +83,8 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     simulator = Simulator(diagram)
     ctx = simulator.get_mutable_context()
     set_initial_state(sim, ctx, q_hand)
+    if align_object_to_pinch is not None:
+        _align_object(sim, ctx, align_object_to_pinch, cylinder)
     simulator.Initialize()
     return Run(diagram, simulator, sim, model, ctrl, cams)
 
@@ -109,3 +111,25 @@ def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
     if show:
         sys.stderr.write("\n")
     return time.perf_counter() - t0
+
+
+def _align_object(sim: SceneInfo, root_ctx, pair: tuple[int, int], cylinder) -> None:
+    """Turn the (symmetric) cylinder about its axis so its body y-axis lies along the pinch.
+
+    As in the paper (Results B): the cylinder frame's y-axis nearly parallel to the pinch
+    axis, z its longitudinal axis.
+    """
+    from hom.sim.queries import witness_pair
+    from hom.sim.scene import finger_geometries
+
+    plant, sg = sim.plant, sim.scene_graph
+    query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(root_ctx))
+    obj_id = plant.GetCollisionGeometriesForBody(sim.object_body)[0]
+    pts = [witness_pair(query, finger_geometries(sim, sim.fingers[k - 1].body_name), obj_id).p_W0
+           for k in pair]
+    d = pts[1] - pts[0]
+    yaw = float(np.arctan2(d[1], d[0])) - np.pi / 2
+    X = object_pose_on_table(cylinder)
+    pc = plant.GetMyMutableContextFromRoot(root_ctx)
+    plant.SetFreeBodyPose(pc, sim.object_body,
+                          RigidTransform(RollPitchYaw(0.0, 0.0, yaw), X.translation()))

@@ -274,7 +274,11 @@ def _add_actuators(plant, hand, palm_base, config: HandConfig, settings) -> None
     for ji in plant.GetJointIndices(hand):
         joint = plant.get_joint(ji)
         if joint.num_velocities() == 1:
-            plant.AddJointActuator(f"act_{joint.name()}", joint, config.effort_limit)
+            act = plant.AddJointActuator(f"act_{joint.name()}", joint, config.effort_limit)
+            # Reflected actuator inertia (rotor inertia x gear ratio^2), as real finger drives
+            # have; the ORCA MJCF's armature is the same 1e-3 kg m^2.
+            act.set_default_rotor_inertia(config.armature)
+            act.set_default_gear_ratio(1.0)
     for name in PALM_JOINTS:
         joint = plant.GetJointByName(name, palm_base)
         act = plant.AddJointActuator(f"act_{name}", joint)

@@ -38,9 +38,9 @@ healthy:                 # rad; the planner's gentle pull (eq. 2, w_healthy)
   right_p-abd: 0.0
   right_p-mcp: 0.6
   right_p-pip: 0.6
-pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 12.5, 12.0 mm)
+pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 11.2, 11.7 mm)
   palm_in_object:   # palm pose in the cylinder frame (centre, z up)
-    xyz: [-0.029697, 0.050864, 0.136320]
+    xyz: [-0.022546, 0.072798, 0.123091]
     rpy: [-3.131138, 0.069859, 1.613463]
   joints:
     right_p-abd: 0.00000
@@ -52,10 +52,10 @@ pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 12.5, 1
     right_m-abd: 0.00000
     right_m-mcp: 0.60000
     right_m-pip: 0.60000
-    right_i-abd: 0.29787
-    right_i-mcp: -0.10793
-    right_i-pip: 0.04636
-    right_t-cmc: -0.11135
-    right_t-abd: 0.31816
-    right_t-mcp: 0.27675
-    right_t-pip: 0.92975
+    right_i-abd: 0.49715
+    right_i-mcp: -0.37946
+    right_i-pip: 0.17917
+    right_t-cmc: 0.02966
+    right_t-abd: 0.62783
+    right_t-mcp: 0.17048
+    right_t-pip: 0.21820
