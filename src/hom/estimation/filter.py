@@ -23,8 +23,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hom.estimation.geodesic import trace_geodesic_face
-from hom.estimation.surface import Surface, tangent_basis
+from hom.estimation.geodesic import _frame, _trace
+from hom.estimation.surface import Surface, _f2, _f3, tangent_basis
 
 __all__ = ["ComplementaryFilter", "filter_gain"]
 
@@ -39,7 +39,8 @@ def filter_gain(speed_ref: float, k_min: float, k_max: float, alpha: float) -> f
 class ComplementaryFilter:
     """Action-point estimate ``{C_j}`` on one body's surface (paper eqs. 4-6).
 
-    ``k_min``, ``k_max`` in 1/s; ``alpha`` in m/s (geodesic speed threshold)."""
+    ``k_min``, ``k_max`` in 1/s; ``alpha`` in m/s (geodesic speed threshold); ``max_turn``
+    (rad) and ``max_substeps`` split a tracer step as in :func:`trace_geodesic_face`."""
 
     def __init__(
         self,
@@ -49,11 +50,15 @@ class ComplementaryFilter:
         alpha: float,
         p0: ArrayLike | None = None,
         y_hint: ArrayLike | None = None,
+        *,
+        max_turn: float = 0.2,
+        max_substeps: int = 32,
     ) -> None:
         if not (0.0 <= k_min <= k_max) or alpha <= 0.0:
             raise ValueError("need 0 <= k_min <= k_max and alpha > 0")
         self.surface = surface
         self.k_min, self.k_max, self.alpha = float(k_min), float(k_max), float(alpha)
+        self.max_turn, self.max_substeps = float(max_turn), int(max_substeps)
         self.p_BC: Array = np.zeros(3)
         self.frame: Array = np.eye(3)
         self.face: int = 0
@@ -81,12 +86,25 @@ class ComplementaryFilter:
         return self.surface.curvature_tensor(self.p_BC, self.face, self.frame)
 
     def step(self, g_dot_ref: ArrayLike, p_BL_measured: ArrayLike, dt: float) -> Array:
-        """Advance one control period ``dt`` (paper eqs. 4-6); returns the new ``p_BC``."""
-        g_ref = np.asarray(g_dot_ref, dtype=float)
-        self.gain = filter_gain(math.sqrt(g_ref @ g_ref), self.k_min, self.k_max, self.alpha)
-        offset = np.asarray(p_BL_measured, dtype=float) - self.p_BC
-        g_dot = g_ref + self.gain * (self.frame[:, 1:3].T @ offset)
-        self.p_BC, self.frame, self.face = trace_geodesic_face(
-            self.surface, self.p_BC, self.frame, g_dot, dt, face=self.face
+        """Advance one control period ``dt`` (paper eqs. 4-6); returns the new ``p_BC``.
+
+        Plain float arithmetic around one tracer step (:func:`trace_geodesic_face`)."""
+        r0, r1 = _f2(g_dot_ref)
+        self.gain = k = filter_gain(
+            math.sqrt(r0 * r0 + r1 * r1), self.k_min, self.k_max, self.alpha
         )
+        lx, ly, lz = _f3(p_BL_measured)
+        px, py, pz = self.p_BC.tolist()
+        (n0, y0, z0), (n1, y1, z1), (n2, y2, z2) = self.frame.tolist()
+        ox, oy, oz = lx - px, ly - py, lz - pz
+        g0 = r0 + k * (y0 * ox + y1 * oy + y2 * oz)  # eq. 5: E = [y z]^T
+        g1 = r1 + k * (z0 * ox + z1 * oy + z2 * oz)
+        if math.sqrt(g0 * g0 + g1 * g1) * dt <= 0.0:
+            return self.p_BC
+        q, n, y, z, self.face = _trace(
+            self.surface, (px, py, pz), (n0, n1, n2), (y0, y1, y2), (z0, z1, z2), g0, g1, dt,
+            self.face, self.max_turn, self.max_substeps,
+        )  # fmt: skip
+        self.p_BC = np.array(q)
+        self.frame = _frame(n, y, z)
         return self.p_BC

@@ -25,10 +25,12 @@ the other one. Those faces are not on the body's surface; ``from_parts`` finds f
 centroid lies inside or on the convex hull of another part and leaves them out of the closest
 point query, the vertex normals and the curvature fit (``cull_internal=True``).
 
-Closest point is vectorized numpy over candidate triangles, pre-filtered with per-triangle
-bounding spheres (centroid, radius): the distance to the nearest centroid bounds the answer
-from above, ``|p - c_i| - rho_i`` bounds triangle i from below, and only triangles whose lower
-bound beats the upper bound are tested exactly.
+Closest point: libigl's AABB tree (``igl.AABB``), built once in the constructor over every
+kept face of every part, so one query returns the nearest face of the union; the barycentric
+coordinates of its point then interpolate the vertex normals. The call into libigl costs about
+12 us whatever the mesh size (nanobind converts three inputs and three outputs), the rest of
+a query ~3 us of float arithmetic on one precomputed row per face. The vectorized numpy
+brute force (Ericson's region tests over all faces) is kept as the reference.
 
 The mesh generators at the end (icosphere, UV sphere, capped cylinder, capsule and split-sphere
 parts) make evenly tessellated analytic shapes for tests and examples.
@@ -82,10 +84,10 @@ class PrincipalCurvature(NamedTuple):
     normal: Array
 
 
-def cross3(a: Array, b: Array) -> Array:
+def cross3(a: ArrayLike, b: ArrayLike) -> Array:
     """Cross product of two 3-vectors (``np.cross`` costs ~20x more on single vectors)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    a0, a1, a2 = _f3(a)
+    b0, b1, b2 = _f3(b)
     return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
@@ -93,19 +95,37 @@ def tangent_basis(n: ArrayLike, y_hint: ArrayLike | None = None) -> Array:
     """Frame ``[n, y, z]`` (3x3, columns) with ``y`` the projection of ``y_hint`` on the plane
     normal to ``n`` (an arbitrary tangent when the hint is absent or parallel to ``n``) and
     ``z = n x y``."""
-    n = np.asarray(n, dtype=float)
-    n = n / math.sqrt(n @ n)
-    y = None
+    hint = None if y_hint is None else _f3(y_hint)
+    (n0, n1, n2), (y0, y1, y2), (z0, z1, z2) = _tangent_basis_f(*_f3(n), hint)
+    return np.array(((n0, y0, z0), (n1, y1, z1), (n2, y2, z2)))
+
+
+def _tangent_basis_f(
+    nx: float, ny: float, nz: float, y_hint: Sequence[float] | None
+) -> tuple[tuple[float, float, float], ...]:
+    """:func:`tangent_basis` on floats; returns the columns ``(n, y, z)``."""
+    s = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / s, ny / s, nz / s
+    ok = False
     if y_hint is not None:
-        y = np.asarray(y_hint, dtype=float)
-        y = y - (y @ n) * n
-        ny = math.sqrt(y @ y)
-        y = y / ny if ny > 1e-9 else None
-    if y is None:
-        a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        y = a - (a @ n) * n
-        y /= math.sqrt(y @ y)
-    return np.column_stack((n, y, cross3(n, y)))
+        yx, yy, yz = y_hint
+        t = yx * nx + yy * ny + yz * nz
+        yx, yy, yz = yx - t * nx, yy - t * ny, yz - t * nz
+        s = math.sqrt(yx * yx + yy * yy + yz * yz)
+        if s > 1e-9:
+            yx, yy, yz = yx / s, yy / s, yz / s
+            ok = True
+    if not ok:
+        yx, yy, yz = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
+        t = yx * nx + yy * ny + yz * nz
+        yx, yy, yz = yx - t * nx, yy - t * ny, yz - t * nz
+        s = math.sqrt(yx * yx + yy * yy + yz * yz)
+        yx, yy, yz = yx / s, yy / s, yz / s
+    return (
+        (nx, ny, nz),
+        (yx, yy, yz),
+        (ny * yz - nz * yy, nz * yx - nx * yz, nx * yy - ny * yx),
+    )
 
 
 def _oriented_outward(V: Array, F: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -238,152 +258,207 @@ class Surface:
         )
 
     # ------------------------------------------------------------------ closest point
-    def _precompute(self, leaf_size: int = 24) -> None:
+    def _precompute(self) -> None:
+        """Per-face tables (global face order) and libigl's AABB tree over all kept faces.
+
+        One tree over the union of the parts gives the nearest face of the union in one
+        query (one tree per part would cost one Python -> libigl round trip, ~12 us, per part).
+        The per-face rows hold, as plain floats fetched with one ``tolist()``, what turns
+        libigl's closest point into barycentric coordinates, the interpolated normal and the
+        interpolated shape tensor without further numpy calls."""
         V, F = self.vertices, self.faces
         a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
         ab, ac = b - a, c - a
-        cent = (a + b + c) / 3.0
-        rho = np.sqrt(np.max([np.sum((x - cent) ** 2, axis=1) for x in (a, b, c)], axis=0))
-        # Leaves of a median-split tree over triangle centroids; triangles sorted by leaf.
-        leaves = _median_split(cent, np.arange(len(F)), leaf_size)
-        order = np.concatenate(leaves)
-        self._order = order
-        self._a, self._ab, self._ac = a[order], ab[order], ac[order]
-        self._centroid, self._rho = cent[order], rho[order]
-        nrm = np.cross(self._ab, self._ac)
+        nrm = np.cross(ab, ac)
         unit_normal = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
-        self._affine = _affine_rows(self._a, self._ab, self._ac, unit_normal)
-        bc = self._ac - self._ab
-        self._edge_sq = np.column_stack(
-            [np.einsum("ij,ij->i", u, u) for u in (self._ab, self._ac, bc)]
+        self._a, self._ab, self._ac = a, ab, ac
+        self._face_part_list: list[int] = self.face_part.tolist()
+        self._corner_normals = _safe_corner_normals(self.vertex_normals[F], unit_normal)
+        d00 = np.einsum("ij,ij->i", ab, ab)
+        d01 = np.einsum("ij,ij->i", ab, ac)
+        d11 = np.einsum("ij,ij->i", ac, ac)
+        gram = np.column_stack((d00, d01, d11, 1.0 / (d00 * d11 - d01 * d01)))
+        tri = np.column_stack((a, ab, ac, gram))  # 13: a, ab, ac, d00, d01, d11, 1/det
+        # snap rows: triangle, safe corner normals (9), face normal (3)
+        self._snap_rows = np.ascontiguousarray(
+            np.column_stack((tri, self._corner_normals.reshape(-1, 9), unit_normal))
         )
-        self._corners = V[F[order]]  # (M, 3, 3): rows a, b, c
-        self._corner_normals = _safe_corner_normals(self.vertex_normals[F[order]], unit_normal)
-        self._sorted_part = self.face_part[order]
-        self._centroid_sq = np.einsum("ij,ij->i", self._centroid, self._centroid)
-        starts = np.cumsum([0] + [len(leaf) for leaf in leaves])
-        self._leaf_ranges = [np.arange(s, e) for s, e in zip(starts[:-1], starts[1:], strict=True)]
-        centers, radii, reps = [], [], []
-        for s, e in zip(starts[:-1], starts[1:], strict=True):
-            cc = self._centroid[s:e]
-            center = cc.mean(axis=0)
-            dist = np.linalg.norm(cc - center, axis=1)
-            centers.append(center)
-            radii.append(np.max(dist + self._rho[s:e]))
-            reps.append(cc[np.argmin(dist)])  # a point on the surface: an upper bound
-        self._leaf_center = np.array(centers)
-        self._leaf_radius = np.array(radii)
-        self._leaf_rep = np.array(reps)
-        self._leaf_center_sq = np.einsum("ij,ij->i", self._leaf_center, self._leaf_center)
-        self._leaf_rep_sq = np.einsum("ij,ij->i", self._leaf_rep, self._leaf_rep)
+        # curvature rows: triangle, raw corner normals (9), corner shape tensors (3 x 6:
+        # xx, yy, zz, xy, xz, yz; libigl's tensors are symmetric by construction)
+        S = self.vertex_shape_tensors[F]  # (M, 3, 3, 3)
+        sym = S[:, :, [0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]].reshape(-1, 18)
+        self._curv_rows = np.ascontiguousarray(
+            np.column_stack((tri, self.vertex_normals[F].reshape(-1, 9), sym))
+        )
+        self._last_snap: tuple[float, float, float, int] = (math.nan, math.nan, math.nan, -1)
+        self._build_tree()
+
+    def _build_tree(self) -> None:
+        # private copies: the tree indexes into exactly these arrays (kept writable: nanobind
+        # takes ~2.5 us longer per call to accept read-only ones)
+        self._tree_V = np.array(self.vertices, dtype=np.float64, order="C")
+        self._tree_F = np.array(self.faces, dtype=np.int64, order="C")
+        self._tree = igl.AABB()
+        self._tree.init(self._tree_V, self._tree_F)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for k in ("_tree", "_tree_V", "_tree_F"):
+            state.pop(k, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._build_tree()
+
+    def _snap(self, P: Array) -> tuple:
+        """Closest point to ``P`` (shape (1, 3)) as floats:
+        ``(qx, qy, qz, u, v, w, nx, ny, nz, face, squared distance)``.
+
+        libigl's AABB tree gives the face and the point; the barycentric coordinates of the
+        point (clamped to the face, renormalized) then weight the corner normals."""
+        sqr_d, face_idx, C = self._tree.squared_distance(self._tree_V, self._tree_F, P)
+        f = face_idx.item()
+        qx, qy, qz = C.ravel().tolist()
+        row = self._snap_rows[f].tolist()
+        (ax, ay, az, bx, by, bz, cx, cy, cz, d00, d01, d11, inv,
+         n0x, n0y, n0z, n1x, n1y, n1z, n2x, n2y, n2z, fx, fy, fz) = row  # fmt: skip
+        px, py, pz = qx - ax, qy - ay, qz - az  # _bary, inlined (one call less per query)
+        d20 = px * bx + py * by + pz * bz
+        d21 = px * cx + py * cy + pz * cz
+        v = (d11 * d20 - d01 * d21) * inv
+        w = (d00 * d21 - d01 * d20) * inv
+        u = 1.0 - v - w
+        if u < 0.0 or v < 0.0 or w < 0.0:  # on an edge, up to rounding
+            u, v, w = max(u, 0.0), max(v, 0.0), max(w, 0.0)
+            t = u + v + w
+            u, v, w = u / t, v / t, w / t
+        nx = u * n0x + v * n1x + w * n2x
+        ny = u * n0y + v * n1y + w * n2y
+        nz = u * n0z + v * n1z + w * n2z
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if nn > 1e-12:
+            nx, ny, nz = nx / nn, ny / nn, nz / nn
+        else:  # corner normals cancel at this point (knife edge): the face normal
+            nx, ny, nz = fx, fy, fz
+        self._last_snap = (qx, qy, qz, f)
+        return qx, qy, qz, u, v, w, nx, ny, nz, f, sqr_d.item()
+
+    def _face_of(self, px: float, py: float, pz: float) -> int:
+        """Face holding the surface point ``p``: the face of the last snap when ``p`` is that
+        snap's point (a tracer fed its own output, no query), else a closest-point query.
+        On a shared edge either face is right: every interpolated quantity is continuous."""
+        qx, qy, qz, f = self._last_snap
+        if px == qx and py == qy and pz == qz:
+            return f
+        return self._snap(np.array(((px, py, pz),)))[9]
 
     def closest_point(self, p: ArrayLike) -> SurfacePoint:
         """Closest point on the union of the parts to ``p``, with outward normal and face.
 
-        Exact (same answer as :meth:`closest_point_bruteforce`); bounding spheres of leaf
-        groups and of triangles only prune triangles that cannot be nearest. Squared distances
-        are expanded as ``|p|^2 - 2 c.p + |c|^2`` so each level is one matrix-vector product."""
-        p = np.asarray(p, dtype=float)
-        pp = p @ p
-        dl = np.sqrt(np.maximum(pp - 2.0 * (self._leaf_center @ p) + self._leaf_center_sq, 0.0))
-        upper = np.sqrt(max(pp + (self._leaf_rep_sq - 2.0 * (self._leaf_rep @ p)).min(), 0.0))
-        near = np.flatnonzero(dl - self._leaf_radius <= upper)
-        if len(near) == 1:
-            idx = self._leaf_ranges[near[0]]
-        else:
-            idx = np.concatenate([self._leaf_ranges[i] for i in near])
-        dc = np.sqrt(np.maximum(pp - 2.0 * (self._centroid[idx] @ p) + self._centroid_sq[idx], 0.0))
-        idx = idx[dc - self._rho[idx] <= min(upper, dc.min())]
-        return self._nearest_of(p, idx)
+        Exact (same answer as :meth:`closest_point_bruteforce`, to rounding): libigl's AABB
+        tree, built once over every kept face of every part."""
+        P = np.asarray(p, dtype=np.float64).reshape(1, 3)
+        qx, qy, qz, u, v, w, nx, ny, nz, f, d2 = self._snap(P)
+        x = np.array((qx, qy, qz, nx, ny, nz, u, v, w))  # one allocation, three views
+        return SurfacePoint(x[0:3], x[3:6], f, self._face_part_list[f], x[6:9], math.sqrt(d2))
 
     def closest_point_bruteforce(self, p: ArrayLike) -> SurfacePoint:
-        """Reference closest point over all faces (no pruning, Ericson's region tests)."""
+        """Reference closest point over all faces: vectorized numpy, no pruning, Ericson's
+        region tests (RTCD 5.1.5). ~0.4 ms on 1280 faces; for tests."""
         p = np.asarray(p, dtype=float)
         q, bary = _closest_on_triangles(p, self._a, self._ab, self._ac)
         d2 = np.sum((q - p) ** 2, axis=1)
         k = int(np.argmin(d2))
         n = bary[k] @ self._corner_normals[k]
         return SurfacePoint(
-            q[k], n / np.linalg.norm(n), int(self._order[k]), int(self._sorted_part[k]),
-            bary[k], float(np.sqrt(d2[k])),
+            q[k], n / np.linalg.norm(n), k, int(self.face_part[k]), bary[k],
+            float(np.sqrt(d2[k])),
         )  # fmt: skip
 
-    def _nearest_of(self, p: Array, idx: NDArray[np.int64]) -> SurfacePoint:
-        """Exact nearest triangle among sorted-triangle indices ``idx``.
+    # ------------------------------------------------------------------ curvature
+    def _curv_row(self, point: ArrayLike, face: int) -> tuple[list[float], float, float, float]:
+        """The face's curvature row and the clamped barycentric coordinates of ``point``."""
+        r = self._curv_rows[face].tolist()
+        px, py, pz = _f3(point)
+        u, v, w = _bary(px - r[0], py - r[1], pz - r[2], *r[3:13])
+        return r, u, v, w
 
-        Squared distance: ``h^2`` (plane) when the projection is inside the triangle, else the
-        least of the three clamped edge projections. Every quantity before clamping is affine
-        in ``p`` (see :func:`_affine_rows`), so one gathered matrix-vector product gives them
-        all and a dozen array operations finish the job."""
-        ph = np.ones(4)
-        ph[:3] = p
-        X = (self._affine[idx].reshape(-1, 4) @ ph).reshape(-1, 15)
-        pp = p @ p
-        inside = X[:, 3:6].min(axis=1) >= 0.0
-        T = np.minimum(np.maximum(X[:, 6:9], 0.0), 1.0)
-        E = X[:, 9:12] - T * (2.0 * X[:, 12:15] - T * self._edge_sq[idx])
-        dist2 = np.where(inside, X[:, 2] * X[:, 2], E.min(axis=1) + pp)
-        k = int(np.argmin(dist2))
-        if inside[k]:
-            bary = X[k, [5, 3, 4]]
-        else:
-            j = int(np.argmin(E[k]))
-            tk = float(T[k, j])
-            bary = np.array(((1.0 - tk, tk, 0.0), (1.0 - tk, 0.0, tk), (0.0, 1.0 - tk, tk))[j])
-        i = int(idx[k])
-        n = bary @ self._corner_normals[i]
-        return SurfacePoint(
-            bary @ self._corners[i],
-            n / math.sqrt(n @ n),
-            int(self._order[i]),
-            int(self._sorted_part[i]),
-            bary,
-            math.sqrt(max(float(dist2[k]), 0.0)),
+    def _normal_curvature_f(
+        self, px: float, py: float, pz: float, face: int, dx: float, dy: float, dz: float
+    ) -> float:
+        """:meth:`normal_curvature` on floats (the tracer's inner loop; helpers inlined)."""
+        (ax, ay, az, bx, by, bz, cx, cy, cz, d00, d01, d11, inv,
+         _, _, _, _, _, _, _, _, _,
+         xx0, yy0, zz0, xy0, xz0, yz0, xx1, yy1, zz1, xy1, xz1, yz1,
+         xx2, yy2, zz2, xy2, xz2, yz2) = self._curv_rows[face].tolist()  # fmt: skip
+        px, py, pz = px - ax, py - ay, pz - az
+        d20 = px * bx + py * by + pz * bz
+        d21 = px * cx + py * cy + pz * cz
+        v = (d11 * d20 - d01 * d21) * inv
+        w = (d00 * d21 - d01 * d20) * inv
+        u = 1.0 - v - w
+        if u < 0.0 or v < 0.0 or w < 0.0:
+            u, v, w = max(u, 0.0), max(v, 0.0), max(w, 0.0)
+            t = u + v + w
+            u, v, w = u / t, v / t, w / t
+        # d^T S_i d per corner, then interpolated (S is linear in the corner tensors)
+        xx, yy, zz = dx * dx, dy * dy, dz * dz
+        xy, xz, yz = 2.0 * dx * dy, 2.0 * dx * dz, 2.0 * dy * dz
+        return (
+            u * (xx0 * xx + yy0 * yy + zz0 * zz + xy0 * xy + xz0 * xz + yz0 * yz)
+            + v * (xx1 * xx + yy1 * yy + zz1 * zz + xy1 * xy + xz1 * xz + yz1 * yz)
+            + w * (xx2 * xx + yy2 * yy + zz2 * zz + xy2 * xy + xz2 * xz + yz2 * yz)
         )
 
-    # ------------------------------------------------------------------ curvature
     def barycentric(self, point: ArrayLike, face: int) -> Array:
         """Barycentric coordinates of ``point`` projected on ``face`` (clamped to the face)."""
-        a, b, c = self.vertices[self.faces[face]]
-        v0, v1, v2 = b - a, c - a, np.asarray(point, dtype=float) - a
-        d00, d01, d11 = v0 @ v0, v0 @ v1, v1 @ v1
-        d20, d21 = v2 @ v0, v2 @ v1
-        den = d00 * d11 - d01 * d01
-        v = (d11 * d20 - d01 * d21) / den
-        w = (d00 * d21 - d01 * d20) / den
-        bary = np.maximum(np.array([1.0 - v - w, v, w]), 0.0)
-        return bary / bary.sum()
+        _, u, v, w = self._curv_row(point, face)
+        return np.array((u, v, w))
 
     def normal_at(self, point: ArrayLike, face: int) -> Array:
         """Interpolated outward unit normal at ``point`` on ``face``."""
-        n = self.barycentric(point, face) @ self.vertex_normals[self.faces[face]]
-        return n / math.sqrt(n @ n)
+        r, u, v, w = self._curv_row(point, face)
+        return np.array(_unit(*_mix3(r, 13, u, v, w)))
 
     def shape_tensor(self, point: ArrayLike, face: int) -> tuple[Array, Array]:
         """Interpolated 3x3 shape tensor ``S`` (projected on the tangent plane) and normal ``n``
         at ``point`` on ``face``. The normal curvature along a unit tangent d is ``d^T S d``."""
-        w = self.barycentric(point, face)
-        idx = self.faces[face]
-        n = w @ self.vertex_normals[idx]
-        n /= math.sqrt(n @ n)
-        S = (w @ self.vertex_shape_tensors[idx].reshape(3, 9)).reshape(3, 3)
+        r, u, v, w = self._curv_row(point, face)
+        n = np.array(_unit(*_mix3(r, 13, u, v, w)))
+        xx, yy, zz, xy, xz, yz = _mix6(r, 22, u, v, w)
+        S = np.array(((xx, xy, xz), (xy, yy, yz), (xz, yz, zz)))
         P = np.eye(3) - np.outer(n, n)
         S = P @ S @ P
         return 0.5 * (S + S.T), n
 
-    def normal_curvature(self, point: ArrayLike, face: int, d: Array) -> float:
+    def normal_curvature(self, point: ArrayLike, face: int, d: ArrayLike) -> float:
         """Normal curvature ``d^T S d`` along the unit tangent ``d`` at ``point`` on ``face``."""
-        w = self.barycentric(point, face)
-        S = (w @ self.vertex_shape_tensors[self.faces[face]].reshape(3, 9)).reshape(3, 3)
-        return float(d @ S @ d)
+        px, py, pz = _f3(point)
+        return self._normal_curvature_f(px, py, pz, face, *_f3(d))
 
     def curvature_tensor(self, point: ArrayLike, face: int, frame: ArrayLike) -> Array:
         """2x2 curvature tensor ``K`` in the tangent basis ``(y, z)`` of ``frame`` (columns
-        ``n, y, z``): ``K = [y z]^T S [y z]``, positive for convex surfaces."""
-        S, _ = self.shape_tensor(point, face)
-        T = np.asarray(frame, dtype=float)[:, 1:3]
-        K = T.T @ S @ T
-        return 0.5 * (K + K.T)
+        ``n, y, z``): ``K = [y z]^T P S P [y z]``, ``P = I - n n^T`` with n the interpolated
+        normal, positive for convex surfaces. Plain float arithmetic (~5 us)."""
+        r, u, v, w = self._curv_row(point, face)
+        nx, ny, nz = _unit(*_mix3(r, 13, u, v, w))
+        xx, yy, zz, xy, xz, yz = _mix6(r, 22, u, v, w)
+        (_, y0, z0), (_, y1, z1), (_, y2, z2) = _rows3(frame)
+        t = y0 * nx + y1 * ny + y2 * nz  # project y and z on the tangent plane
+        y0, y1, y2 = y0 - t * nx, y1 - t * ny, y2 - t * nz
+        t = z0 * nx + z1 * ny + z2 * nz
+        z0, z1, z2 = z0 - t * nx, z1 - t * ny, z2 - t * nz
+        sy0 = xx * y0 + xy * y1 + xz * y2  # S y
+        sy1 = xy * y0 + yy * y1 + yz * y2
+        sy2 = xz * y0 + yz * y1 + zz * y2
+        sz0 = xx * z0 + xy * z1 + xz * z2  # S z
+        sz1 = xy * z0 + yy * z1 + yz * z2
+        sz2 = xz * z0 + yz * z1 + zz * z2
+        k01 = 0.5 * (y0 * sz0 + y1 * sz1 + y2 * sz2 + z0 * sy0 + z1 * sy1 + z2 * sy2)
+        return np.array(
+            ((y0 * sy0 + y1 * sy1 + y2 * sy2, k01), (k01, z0 * sz0 + z1 * sz1 + z2 * sz2))
+        )
 
     def curvature_at(self, point: ArrayLike, face: int) -> PrincipalCurvature:
         """Vertex-interpolated principal curvatures ``k1 >= k2`` and directions at ``point``."""
@@ -394,6 +469,74 @@ class Surface:
         return PrincipalCurvature(float(lam[1]), float(lam[0]), d1, d2, n)
 
 
+# ---------------------------------------------------------------------- float helpers
+def _f3(x: ArrayLike) -> list[float]:
+    """A 3-vector as three Python floats (lists and tuples of floats pass through numpy)."""
+    if type(x) is np.ndarray:
+        return x.reshape(3).tolist()
+    return np.asarray(x, dtype=float).reshape(3).tolist()
+
+
+def _f2(x: ArrayLike) -> list[float]:
+    """A 2-vector as two Python floats."""
+    if type(x) is np.ndarray:
+        return x.reshape(2).tolist()
+    return np.asarray(x, dtype=float).reshape(2).tolist()
+
+
+def _rows3(M: ArrayLike) -> list[list[float]]:
+    """A 3x3 matrix as nested Python lists (rows)."""
+    if type(M) is np.ndarray:
+        return M.reshape(3, 3).tolist()
+    return np.asarray(M, dtype=float).reshape(3, 3).tolist()
+
+
+def _unit(x: float, y: float, z: float) -> tuple[float, float, float]:
+    s = math.sqrt(x * x + y * y + z * z)
+    return x / s, y / s, z / s
+
+
+def _bary(
+    px: float, py: float, pz: float,
+    bx: float, by: float, bz: float, cx: float, cy: float, cz: float,
+    d00: float, d01: float, d11: float, inv: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """Barycentric coordinates ``(u, v, w)`` of the projection of ``a + p`` on the triangle
+    ``(a, a + b, a + c)`` (Gram entries and ``1/det`` given), clamped to it, renormalized."""
+    d20 = px * bx + py * by + pz * bz
+    d21 = px * cx + py * cy + pz * cz
+    v = (d11 * d20 - d01 * d21) * inv
+    w = (d00 * d21 - d01 * d20) * inv
+    u = 1.0 - v - w
+    if u < 0.0 or v < 0.0 or w < 0.0:
+        u, v, w = max(u, 0.0), max(v, 0.0), max(w, 0.0)
+        s = u + v + w
+        u, v, w = u / s, v / s, w / s
+    return u, v, w
+
+
+def _mix3(r: list[float], i: int, u: float, v: float, w: float) -> tuple[float, float, float]:
+    """``u r[i:i+3] + v r[i+3:i+6] + w r[i+6:i+9]``."""
+    return (
+        u * r[i] + v * r[i + 3] + w * r[i + 6],
+        u * r[i + 1] + v * r[i + 4] + w * r[i + 7],
+        u * r[i + 2] + v * r[i + 5] + w * r[i + 8],
+    )
+
+
+def _mix6(r: list[float], i: int, u: float, v: float, w: float) -> tuple[float, ...]:
+    """``u r[i:i+6] + v r[i+6:i+12] + w r[i+12:i+18]`` (interpolated symmetric tensor)."""
+    j, k = i + 6, i + 12
+    return (
+        u * r[i] + v * r[j] + w * r[k],
+        u * r[i + 1] + v * r[j + 1] + w * r[k + 1],
+        u * r[i + 2] + v * r[j + 2] + w * r[k + 2],
+        u * r[i + 3] + v * r[j + 3] + w * r[k + 3],
+        u * r[i + 4] + v * r[j + 4] + w * r[k + 4],
+        u * r[i + 5] + v * r[j + 5] + w * r[k + 5],
+    )
+
+
 def _safe_corner_normals(N: Array, face_normal: Array) -> Array:
     """Corner vertex normals per face; where their average vanishes (opposite normals at a
     knife edge), the face normal replaces all three."""
@@ -401,47 +544,6 @@ def _safe_corner_normals(N: Array, face_normal: Array) -> Array:
     N = N.copy()
     N[bad] = face_normal[bad, None, :]
     return N
-
-
-def _affine_rows(a: Array, ab: Array, ac: Array, n: Array) -> Array:
-    """Per triangle, 15 affine maps ``r . [p, 1]`` (shape (M, 15, 4)) used by the exact
-    point-triangle distance: d1 = ab.(p-a), d2 = ac.(p-a), h = n.(p-a); barycentric
-    (v, w, u = 1-v-w) of the plane projection; unclamped edge parameters on ab, ac, bc;
-    ``|p - o|^2 - |p|^2`` for the edge origins (a, a, b); and ``(p - o).u`` for the edges."""
-    M = len(a)
-    one = np.zeros((M, 4))
-    one[:, 3] = 1.0
-
-    def lin(u: Array) -> Array:  # u.(p - a)
-        return np.column_stack((u, -np.einsum("ij,ij->i", u, a)))
-
-    aa = np.einsum("ij,ij->i", ab, ab)[:, None]
-    bc = np.einsum("ij,ij->i", ab, ac)[:, None]
-    cc = np.einsum("ij,ij->i", ac, ac)[:, None]
-    ee = aa - 2.0 * bc + cc
-    det = aa * cc - bc**2
-    d1, d2, h = lin(ab), lin(ac), lin(n)
-    v = (cc * d1 - bc * d2) / det
-    w = (aa * d2 - bc * d1) / det
-    u = one - v - w
-    bpe = d2 - d1 + (aa - bc) * one  # (p - b).(c - b)
-    q0 = np.column_stack((-2.0 * a, np.einsum("ij,ij->i", a, a)))  # |p - a|^2 - |p|^2
-    qb = q0 - 2.0 * d1 + aa * one  # |p - b|^2 - |p|^2
-    rows = (d1, d2, h, v, w, u, d1 / aa, d2 / cc, bpe / ee, q0, q0, qb, d1, d2, bpe)
-    return np.ascontiguousarray(np.stack(rows, axis=1))
-
-
-def _median_split(cent: Array, idx: NDArray[np.int64], leaf_size: int) -> list[NDArray[np.int64]]:
-    """Split triangle indices at the median centroid along the longest axis, recursively."""
-    if len(idx) <= leaf_size:
-        return [idx]
-    pts = cent[idx]
-    axis = int(np.argmax(np.ptp(pts, axis=0)))
-    order = idx[np.argsort(pts[:, axis], kind="stable")]
-    half = len(order) // 2
-    return _median_split(cent, order[:half], leaf_size) + _median_split(
-        cent, order[half:], leaf_size
-    )
 
 
 def _hull_equations(V: Array) -> Array | None:
