@@ -30,9 +30,9 @@ from hom.sim.runner import advance, build_run, palm_start_pose
 NAME = "pinch-twist"
 PAIR = (1, 2)
 CLOSE_SPEED = 0.02  # m/s, v_sep,ref while closing
-PINCH_DEPTH = 0.004  # m, reference penetration (force = k_imp * depth at first touch)
+PINCH_DEPTH = 0.012  # m, reference penetration (force = k_imp * depth at first touch)
 LIFT_SPEED = LINEAR_STEP
-LIFT_S = 1.0
+LIFT_S = 2.0
 HALF_S = 0.5
 REST_S = 0.2
 
@@ -111,6 +111,12 @@ def pinch_metrics(log, radius: float, height: float, twist_prefix: str = "twist_
             "mean_roll_speed_rps": float(np.linalg.norm(vm[:, 1:3], axis=1).mean()),
             "mean_spin_speed_rps": float(np.abs(vm[:, 0]).mean()),
         }
+    grip = [r for r in log if r.phase == "grip" and all(k in r.normal for k in fingers[:2])]
+    if grip:
+        a, b = fingers[0], fingers[1]
+        cosines = [float(-r.normal[a] @ r.normal[b]) for r in grip]
+        out["pinch_normal_angle_deg"] = float(np.degrees(np.arccos(np.clip(np.mean(cosines),
+                                                                           -1.0, 1.0))))
     forces = [r.force for r in log if r.phase.startswith(twist_prefix)]
     for k in fingers:
         vals = [f.get(k, 0.0) for f in forces]

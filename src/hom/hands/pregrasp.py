@@ -103,7 +103,7 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
                      hand_path=None) -> PregraspResult:
     """Solve for a pregrasp near pinching the cylinder with fingers 1 and 2."""
     cylinder = cylinder or CylinderSpec()
-    other_clearance = 0.6 * clearance
+    other_clearance = clearance + 0.006
     kin = _Kin(config, cylinder, hand_path)
     info = kin.info
     names = info.hand_joint_names
@@ -144,6 +144,8 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
         q[var_idx] = z[: len(var_idx)]
         return q, z[len(var_idx):]
 
+    wn = [0.5]  # weight of the normal (antipodal, horizontal) terms; raised by continuation
+
     def residuals(z):
         q, c = unpack(z)
         kin.set(q, RigidTransform(R_PO, c))
@@ -154,8 +156,8 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
         top_W = X_WO.multiply([0, 0, cylinder.height / 2 - grasp_below_top])
         res = [
             30.0 * (w1.distance - clearance), 30.0 * (w2.distance - clearance),
-            0.5 * (w1.n_W @ w2.n_W + 1.0),
-            0.5 * (w1.n_W @ up_W), 0.5 * (w2.n_W @ up_W),
+            wn[0] * (w1.n_W @ w2.n_W + 1.0),
+            wn[0] * (w1.n_W @ up_W), wn[0] * (w2.n_W @ up_W),
             10.0 * ((w1.p_W0 - top_W) @ up_W), 10.0 * ((w2.p_W0 - top_W) @ up_W),
         ]
         others = min_distance(query, other_ids, kin.obj_id) if other_ids else 1.0
@@ -171,12 +173,18 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
                          (0.03, 0.0, 1.4), (-0.01, 0.01, 0.7)):
         q_seed = np.clip(healthy[var_idx] * curl, lower[var_idx], upper[var_idx])
         z0 = np.concatenate([q_seed, c0 + n_p * dn + x_f * df])
+        wn[0] = 0.5
         s = least_squares(residuals, np.clip(z0, lb, ub), bounds=(lb, ub), diff_step=1e-4,
                           max_nfev=200)
+        # Continuation: from the feasible pinch, insist on antipodal, horizontal normals.
+        for w in (1.5, 3.0):
+            wn[0] = w
+            s = least_squares(residuals, s.x, bounds=(lb, ub), diff_step=1e-4, max_nfev=150)
         if sol is None or s.cost < sol.cost:
             sol = s
-        if sol.cost < 1e-3:
+        if sol.cost < 2e-3:
             break
+    wn[0] = 3.0
     q, c = unpack(sol.x)
     kin.set(q, RigidTransform(R_PO, c))
     query = kin.query()

@@ -44,7 +44,7 @@ class ControllerGains:
     antiwindup_distance: float = 0.003
     contact_query_distance: float = 0.002  # compute contact patches below this distance
     impedance_engage_distance: float = 0.006  # a force command acts below this distance
-    k_impedance: float = 400.0  # N/m: force = k (reference penetration - penetration)
+    k_impedance: float = 250.0  # N/m: force = k (reference penetration - penetration)
 
 
 @dataclass
@@ -81,6 +81,8 @@ class StepLog:
     clearance: dict[int, float] = field(default_factory=dict)
     contact: dict[int, bool] = field(default_factory=dict)
     force: dict[int, float] = field(default_factory=dict)
+    normal: dict[int, np.ndarray] = field(default_factory=dict)  # L1.x in world
+    action_point: dict[int, np.ndarray] = field(default_factory=dict)  # C1 in world
     object_twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
     object_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     solve_s: float = 0.0
@@ -191,15 +193,18 @@ class HomController(LeafSystem):
         point from the CoP to them; at (near) zero penetration, the surface normal.
         """
         cop = patch.cop_W
-        p1, p0 = w.p_W1, w.p_W0
-        if self.surfaces is not None:
-            p1, p0 = self.surfaces.closest_points(f.number, cop, X_WB1, X_WO)
+        if self.surfaces is None:
+            # Without surface structures: the CoP and the contact surface's mean normal.
+            n1 = -patch.normal_W
+            gcf = gcf_from_witness(cop, cop, n1, axis_W, X_WB1, X_WO, w.distance, in_contact=True)
+            return gcf, cop, cop, n1
+        p1, p0 = self.surfaces.closest_points(f.number, cop, X_WB1, X_WO)
         d1 = p1 - cop
         n1 = d1 / np.linalg.norm(d1) if np.linalg.norm(d1) > 1e-5 else -patch.normal_W
         if n1 @ -patch.normal_W < 0.0:  # numerical edge: keep the finger's normal inward
             n1 = -patch.normal_W
         gcf = gcf_from_witness(p1, p0, n1, axis_W, X_WB1, X_WO, w.distance, in_contact=True)
-        return gcf, p1, n1
+        return gcf, p1, p0, n1
 
     def _jac_point(self, f: _Finger, p_W: np.ndarray) -> np.ndarray:
         """Translational Jacobian (world) of a point fixed to the finger body, finger columns."""
@@ -288,12 +293,24 @@ class HomController(LeafSystem):
             axis_W = X_WB1[:3, :3] @ f.axis_B
             patch = patches.get(f.number)
             in_contact = patch is not None
+            est = self.surfaces
             if in_contact:
-                gcf, p_act_W, n_W = self._contact_gcf(f, patch, w, X_WB1, X_WO, axis_W)
+                gcf, p1, p0, n_W = self._contact_gcf(f, patch, w, X_WB1, X_WO, axis_W)
+                p_act_W = p1
+                if est is not None:
+                    if not est.active(f.number):
+                        est.start(f.number, p1, p0, X_WB1, X_WO, axis_W)
+                    vr = fc.v_ref
+                    p_act_W, n_W, _ = est.step(f.number, vr[1:3], vr[4:6], p1, p0, X_WB1, X_WO,
+                                               CONTROL_PERIOD)
+                    rec.action_point[f.number] = p_act_W
             else:
                 gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, axis_W, X_WB1, X_WO, w.distance)
                 p_act_W, n_W = w.p_W1, w.n_W
+                if est is not None:
+                    est.stop(f.number)
             rec.contact[f.number] = in_contact
+            rec.normal[f.number] = n_W
             T_PB1 = T_PW @ X_WB1
             T_L1B1 = gcf.T_L1B1
             T_L1B0 = gcf.T_L1B0(T_PB1, T_PB0)

@@ -45,7 +45,8 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
               settings: ContactSettings | None = None, weights: PlannerWeights | None = None,
               gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = (),
               hand_path: list[str] | None = None, cameras=(),
-              align_object_to_pinch: tuple[int, int] | None = None) -> Run:
+              align_object_to_pinch: tuple[int, int] | None = None,
+              estimate_contact: bool = True) -> Run:
     """The simulation diagram for one hand, object and timeline."""
     from hom.hands.search import require_description
     from hom.sim.render import add_camera
@@ -73,6 +74,10 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     ctrl = builder.AddSystem(HomController(sim, model, timeline, q_start, weights, gains,
                                            watch_fingers))
     ctrl.set_name("hom_controller")
+    if estimate_contact:
+        from hom.sim.surfaces import ContactEstimator
+
+        ctrl.surfaces = ContactEstimator(sim, list(range(1, len(sim.fingers) + 1)))
     builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
     builder.Connect(sim.scene_graph.get_query_output_port(), ctrl.GetInputPort("query"))
     builder.Connect(ctrl.GetOutputPort("actuation"), plant.get_actuation_input_port())

@@ -27,19 +27,19 @@ healthy:                              # rad; must equal the joints' healthy valu
   middle_mcp_flex: 0.4
   middle_pip: 0.5
   middle_dip: 0.3
-pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 12.3, 11.9 mm)
+pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 12.1, 11.7 mm)
   palm_in_object:   # palm pose in the cylinder frame (centre, z up)
-    xyz: [-0.062904, 0.047178, 0.102250]
+    xyz: [-0.072978, 0.038542, 0.133050]
     rpy: [0.000000, 1.570796, 0.000000]
   joints:
-    thumb_cmc_abd: -0.07195
-    thumb_cmc_flex: 0.23993
-    thumb_mcp: 0.25860
-    thumb_ip: 0.19581
-    index_mcp_abd: 0.34384
-    index_mcp_flex: 0.87779
-    index_pip: 0.97590
-    index_dip: 0.28765
+    thumb_cmc_abd: 0.14446
+    thumb_cmc_flex: 0.12842
+    thumb_mcp: 0.06616
+    thumb_ip: 0.59435
+    index_mcp_abd: 0.33843
+    index_mcp_flex: 0.31231
+    index_pip: 0.90854
+    index_dip: 0.56483
     middle_mcp_abd: 0.00000
     middle_mcp_flex: 0.40000
     middle_pip: 0.50000

@@ -41,19 +41,19 @@ healthy:                              # rad; must equal the joints' healthy valu
   pinky_mcp_flex: 0.35
   pinky_pip: 0.45
   pinky_dip: 0.25
-pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 10.9, 10.3 mm)
+pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 18.9, 5.4 mm)
   palm_in_object:   # palm pose in the cylinder frame (centre, z up)
-    xyz: [-0.080641, 0.002317, 0.080906]
+    xyz: [-0.038535, 0.047655, 0.102858]
     rpy: [0.000000, 1.570796, 0.000000]
   joints:
-    thumb_cmc_abd: 1.19516
-    thumb_cmc_flex: 0.64893
-    thumb_mcp: 0.21260
-    thumb_ip: 0.54981
-    index_mcp_abd: -0.30822
-    index_mcp_flex: 1.26010
-    index_pip: 0.24148
-    index_dip: 0.28402
+    thumb_cmc_abd: 0.68384
+    thumb_cmc_flex: 0.32825
+    thumb_mcp: 0.05788
+    thumb_ip: 0.73356
+    index_mcp_abd: -0.34479
+    index_mcp_flex: -0.30000
+    index_pip: 0.60242
+    index_dip: 1.29928
     middle_mcp_abd: 0.00000
     middle_mcp_flex: 0.35000
     middle_pip: 0.45000

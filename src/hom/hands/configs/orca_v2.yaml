@@ -38,9 +38,9 @@ healthy:                 # rad; the planner's gentle pull (eq. 2, w_healthy)
   right_p-abd: 0.0
   right_p-mcp: 0.6
   right_p-pip: 0.6
-pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 11.2, 11.7 mm)
+pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 12.3, 9.2 mm)
   palm_in_object:   # palm pose in the cylinder frame (centre, z up)
-    xyz: [-0.022546, 0.072798, 0.123091]
+    xyz: [-0.063083, 0.056153, 0.110947]
     rpy: [-3.131138, 0.069859, 1.613463]
   joints:
     right_p-abd: 0.00000
@@ -52,10 +52,10 @@ pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 11.2, 1
     right_m-abd: 0.00000
     right_m-mcp: 0.60000
     right_m-pip: 0.60000
-    right_i-abd: 0.49715
-    right_i-mcp: -0.37946
-    right_i-pip: 0.17917
-    right_t-cmc: 0.02966
-    right_t-abd: 0.62783
-    right_t-mcp: 0.17048
-    right_t-pip: 0.21820
+    right_i-abd: -0.27236
+    right_i-mcp: 1.25820
+    right_i-pip: 0.88336
+    right_t-cmc: -0.63298
+    right_t-abd: 0.80813
+    right_t-mcp: -0.21982
+    right_t-pip: 1.19165

@@ -41,19 +41,19 @@ healthy:
   finger5_joint2: 0.0
   finger5_joint3: 0.6
   finger5_joint4: 0.5
-pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 12.2, 12.2 mm)
+pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 11.3, 18.4 mm)
   palm_in_object:   # palm pose in the cylinder frame (centre, z up)
-    xyz: [-0.059173, 0.047127, 0.108542]
+    xyz: [-0.066692, 0.053416, 0.124863]
     rpy: [3.097614, -0.101158, 0.000580]
   joints:
-    finger1_joint1: 0.50917
-    finger1_joint2: 0.25683
-    finger1_joint3: 0.09941
-    finger1_joint4: -0.19924
-    finger2_joint1: 1.28986
-    finger2_joint2: -0.14404
-    finger2_joint3: 1.28816
-    finger2_joint4: -0.17755
+    finger1_joint1: 0.39320
+    finger1_joint2: 0.05217
+    finger1_joint3: -0.01634
+    finger1_joint4: 1.07033
+    finger2_joint1: 0.97995
+    finger2_joint2: -0.17838
+    finger2_joint3: 0.94324
+    finger2_joint4: 0.72618
     finger3_joint1: 0.60000
     finger3_joint2: 0.00000
     finger3_joint3: 0.60000

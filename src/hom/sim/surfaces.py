@@ -1,0 +1,100 @@
+"""Contact estimation in the loop: body surfaces, closest points and the action points.
+
+For each finger body (with the bodies welded to it) and for the object, a triangle surface
+of the shape Drake uses for contact (the hull of a mesh, or the primitive) in the body
+frame. In contact they give the GCF origins (the surface points closest to the centre of
+pressure, Methods B), and two complementary filters per finger (eqs. 4-6) track the
+impedance controller's action point ``C1`` on the finger and ``C0`` on the object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hom.estimation.filter import ComplementaryFilter
+from hom.estimation.kinematics import roll_slide_gdot
+from hom.geometry.body_surface import body_surface
+from hom.sim.scene import SceneInfo
+from hom.spatial import inv_T
+
+
+@dataclass(frozen=True)
+class FilterGains:
+    """Complementary filter gains ``k_min``, ``k_max`` (1/s) and ``α`` (m/s), eq. 6."""
+
+    k_min: float = 40.0
+    k_max: float = 200.0
+    alpha: float = 0.02
+
+
+class ContactEstimator:
+    """Closest points on the finger and object surfaces, and the action-point filters."""
+
+    def __init__(self, sim: SceneInfo, fingers: list[int], gains: FilterGains | None = None,
+                 target_edge: float = 0.002):
+        plant, sg = sim.plant, sim.scene_graph
+        inspector = sg.model_inspector()
+        self.gains = gains or FilterGains()
+        self.finger_surface = {}
+        for k in fingers:
+            body = plant.GetBodyByName(sim.fingers[k - 1].body_name, sim.hand)
+            bodies = [b for b in plant.GetBodiesWeldedTo(body) if b.model_instance() == sim.hand
+                      and plant.GetCollisionGeometriesForBody(b)]
+            self.finger_surface[k] = body_surface(plant, inspector, bodies, body, target_edge)
+        obj = sim.object_body
+        self.object_surface = body_surface(plant, inspector, [obj], obj, target_edge)
+        self.filters: dict[int, tuple[ComplementaryFilter, ComplementaryFilter]] = {}
+
+    # -------------------------------------------------------------- closest points
+    def closest_points(self, k: int, p_W: np.ndarray, X_WB1: np.ndarray, X_WB0: np.ndarray):
+        """World points on finger ``k``'s surface and on the object's, closest to ``p_W``."""
+        p1 = _closest_world(self.finger_surface[k], p_W, X_WB1)
+        p0 = _closest_world(self.object_surface, p_W, X_WB0)
+        return p1, p0
+
+    # -------------------------------------------------------------- action points
+    def start(self, k: int, p_L1_W, p_L0_W, X_WB1, X_WB0, y_hint_W) -> None:
+        """Start finger ``k``'s filters at the measured GCF origins (contact made)."""
+        g = self.gains
+        f1 = ComplementaryFilter(self.finger_surface[k], g.k_min, g.k_max, g.alpha,
+                                 p0=_to_body(X_WB1, p_L1_W), y_hint=X_WB1[:3, :3].T @ y_hint_W)
+        f0 = ComplementaryFilter(self.object_surface, g.k_min, g.k_max, g.alpha,
+                                 p0=_to_body(X_WB0, p_L0_W), y_hint=X_WB0[:3, :3].T @ y_hint_W)
+        self.filters[k] = (f1, f0)
+
+    def stop(self, k: int) -> None:
+        """Contact lost: forget finger ``k``'s estimates."""
+        self.filters.pop(k, None)
+
+    def active(self, k: int) -> bool:
+        return k in self.filters
+
+    def step(self, k: int, v_roll_ref, v_slide_ref, p_L1_W, p_L0_W, X_WB1, X_WB0, dt: float):
+        """One filter period (eqs. 4-6); returns ``C1``'s world position and normal.
+
+        ``ġ_ref`` comes from roll-slide contact kinematics with the surface Jacobians at the
+        current estimates; the measured GCF origins correct the estimates.
+        """
+        f1, f0 = self.filters[k]
+        T_WC1 = X_WB1 @ f1.T_BC
+        T_WC0 = X_WB0 @ f0.T_BC
+        T_C1C0 = inv_T(T_WC1) @ T_WC0
+        g0, g1 = roll_slide_gdot(f0.curvature_tensor(), f1.curvature_tensor(), T_C1C0,
+                                 v_roll_ref, v_slide_ref)
+        f1.step(g1, _to_body(X_WB1, p_L1_W), dt)
+        f0.step(g0, _to_body(X_WB0, p_L0_W), dt)
+        c1_W = X_WB1[:3, :3] @ f1.p_BC + X_WB1[:3, 3]
+        n1_W = X_WB1[:3, :3] @ f1.frame[:, 0]
+        c0_W = X_WB0[:3, :3] @ f0.p_BC + X_WB0[:3, 3]
+        return c1_W, n1_W, c0_W
+
+
+def _to_body(X_WB: np.ndarray, p_W) -> np.ndarray:
+    return X_WB[:3, :3].T @ (np.asarray(p_W, float) - X_WB[:3, 3])
+
+
+def _closest_world(surface, p_W, X_WB: np.ndarray) -> np.ndarray:
+    hit = surface.closest_point(_to_body(X_WB, p_W))
+    return X_WB[:3, :3] @ hit.point + X_WB[:3, 3]
