@@ -119,6 +119,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    finally:
+        # Free the simulation (and libigl's trees) before interpreter shutdown, so nanobind
+        # finds nothing alive to report.
+        import gc
+
+        gc.collect()
+
+
+def _main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     os.environ.setdefault("PYTHONWARNINGS", "ignore")
     try:

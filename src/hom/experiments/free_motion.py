@@ -58,6 +58,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     t_end = tl.total_duration
     wall = advance(r, t_end, progress=progress, label=f"{NAME} {config.name}")
     log = r.controller.log
+    r.close()
     metrics, signs_ok, notes = metrics_from_log(log)
     sim_time = float(r.simulator.get_context().get_time())
     completed = sim_time >= t_end - 1e-6

@@ -133,6 +133,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     t_end = tl.total_duration
     wall = advance(r, t_end, progress=progress, label=f"{NAME} {config.name}")
     log = r.controller.log
+    r.close()
     cyl = r.sim.cylinder
     phase = np.array([x.phase for x in log])
     ref = np.array([_object_ref(tl, p) for p in phase])

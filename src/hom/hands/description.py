@@ -12,10 +12,12 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
+
 from hom.cache import content_key, entry_dir
 from hom.errors import HomError
 
-PREP_VERSION = "1"
+PREP_VERSION = "2"
 
 
 def parse_urdf(path: Path) -> ET.ElementTree:
@@ -83,8 +85,12 @@ def palm_subtree(root: ET.Element, palm: str, path: Path) -> set[str]:
     return keep
 
 
-def prepare_urdf(urdf_path: Path, palm: str) -> Path:
-    """Write the palm-rooted, absolute-path copy of a URDF into the cache; return its path."""
+def prepare_urdf(urdf_path: Path, palm: str, max_hull_vertices: int = 64) -> Path:
+    """Write the palm-rooted, absolute-path copy of a URDF into the cache; return its path.
+
+    With ``max_hull_vertices`` (0 keeps the vendor's meshes), each link's collision meshes
+    become one simplified convex hull (:mod:`hom.geometry.collision`).
+    """
     urdf_path = Path(urdf_path).resolve()
     tree = parse_urdf(urdf_path)
     root = tree.getroot()
@@ -105,9 +111,58 @@ def prepare_urdf(urdf_path: Path, palm: str) -> Path:
             raise HomError(f"{urdf_path}: mesh file {resolved} (from {fn!r}) does not exist; "
                            "restore it or fix the filename")
         mesh.set("filename", str(resolved))
-    text = ET.tostring(root, encoding="unicode")
-    key = content_key(PREP_VERSION, palm, urdf_path.read_bytes(), text)
-    out = entry_dir("hands", key) / f"{urdf_path.stem}.palm.urdf"
-    if not out.is_file():
-        out.write_text(text)
+    meshes = sorted({m.get("filename") for m in root.iter("mesh")})
+    key = content_key(PREP_VERSION, palm, str(max_hull_vertices), urdf_path.read_bytes(),
+                      *(Path(m).read_bytes() for m in meshes))
+    folder = entry_dir("hands", key)
+    out = folder / f"{urdf_path.stem}.palm.urdf"
+    if out.is_file():
+        return out
+    if max_hull_vertices:
+        simplify_collisions(root, folder, max_hull_vertices, urdf_path)
+    out.write_text(ET.tostring(root, encoding="unicode"))
     return out
+
+
+def _origin(elem) -> np.ndarray:
+    """The 4x4 transform of a URDF ``<origin xyz rpy>`` child (identity if absent)."""
+    from hom.spatial import make_T, rotation_from_rpy
+
+    o = elem.find("origin")
+    if o is None:
+        return np.eye(4)
+    xyz = [float(v) for v in o.get("xyz", "0 0 0").split()]
+    rpy = [float(v) for v in o.get("rpy", "0 0 0").split()]
+    return make_T(rotation_from_rpy(rpy), xyz)
+
+
+def simplify_collisions(root: ET.Element, folder: Path, max_vertices: int, urdf: Path) -> None:
+    """Replace each link's collision meshes by one convex hull of at most ``max_vertices``.
+
+    Primitive collision shapes are kept. The hull OBJ files go next to the prepared URDF.
+    """
+    from hom.geometry.collision import load_vertices, simplified_hull, write_obj
+
+    for link in root.findall("link"):
+        mesh_cols = [c for c in link.findall("collision")
+                     if c.find("geometry") is not None and c.find("geometry").find("mesh")
+                     is not None]
+        if not mesh_cols:
+            continue
+        pts = []
+        for c in mesh_cols:
+            m = c.find("geometry").find("mesh")
+            scale = np.array([float(v) for v in m.get("scale", "1 1 1").split()])
+            V = load_vertices(Path(m.get("filename")), scale)
+            T = _origin(c)
+            pts.append(V @ T[:3, :3].T + T[:3, 3])
+            link.remove(c)
+        try:
+            V, F = simplified_hull(np.vstack(pts), max_vertices)
+        except HomError as e:
+            raise HomError(f"{urdf}: link {link.get('name')!r}: {e}") from None
+        name = f"{link.get('name')}_hull.obj".replace("/", "_")
+        write_obj(folder / name, V, F)
+        col = ET.SubElement(link, "collision", {"name": f"{link.get('name')}_hull"})
+        geom = ET.SubElement(col, "geometry")
+        ET.SubElement(geom, "mesh", {"filename": str(folder / name)})

@@ -31,6 +31,10 @@ class Run:
     controller: HomController
     cameras: list
 
+    def close(self) -> None:
+        """Drop the estimator's surfaces (libigl trees) now rather than at interpreter exit."""
+        self.controller.surfaces = None
+
 
 def palm_start_pose(config: HandConfig, cylinder: CylinderSpec) -> RigidTransform:
     """The palm's world pose at the pregrasp (the cylinder standing on the table)."""
