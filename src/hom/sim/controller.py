@@ -29,8 +29,14 @@ from hom.gcf import SEP, gcf_from_witness
 from hom.planner import FingerPlanner, PlannerWeights, clamp_separation
 from hom.sim.queries import finger_contact_patches, min_distance, witness_pair
 from hom.sim.scene import SceneInfo, finger_geometries
-from hom.spatial import adjoint, exp_twist, inv_T, rpy_from_rotation
-from hom.subassembly import equal_pinch_force, fingers_in, shared_separation
+from hom.spatial import adjoint, exp_twist, inv_T, log_so3, rpy_from_rotation
+from hom.subassembly import (
+    equal_pinch_force,
+    fingers_in,
+    pinch_frame,
+    pusher_object_twist,
+    shared_separation,
+)
 
 CONTROL_PERIOD = 0.002
 
@@ -83,10 +89,16 @@ class StepLog:
     force: dict[int, float] = field(default_factory=dict)
     normal: dict[int, np.ndarray] = field(default_factory=dict)  # L1.x in world
     action_point: dict[int, np.ndarray] = field(default_factory=dict)  # C1 in world
+    object_ref: dict[int, np.ndarray] = field(default_factory=dict)  # V_PB0,ref per finger
+    pinch_frame: np.ndarray | None = None  # T_B0M
     object_twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
     object_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
-    solve_s: float = 0.0
-    update_s: float = 0.0
+    solve_s: float = 0.0  # planner solves, all fingers
+    gcf_s: float = 0.0  # GCF computation (witness / contact frames, estimation), all fingers
+    update_s: float = 0.0  # the whole controller update
+    wall: float = 0.0  # perf_counter at the start of the update
+    n_solves: int = 0
+    n_polygons: int = 0  # hydroelastic contact polygons between fingers and the object
 
 
 class HomController(LeafSystem):
@@ -166,6 +178,9 @@ class HomController(LeafSystem):
         self.T_palm_des = self.T_W_palm0.copy()
         self.commanded: Command = Command()
         self.surfaces = None  # optional closest-point structures (hom.sim.surfaces)
+        self.pinch_frame: np.ndarray | None = None  # T_B0M while a pinch holds a pusher
+        self.pinch_R_PM0 = np.eye(3)
+        self.pusher_finger: int | None = None
 
     # ------------------------------------------------------------------ outputs
     def _out_tau(self, context, output: BasicVector) -> None:
@@ -239,6 +254,42 @@ class HomController(LeafSystem):
             err = theta_ref[f.hand_pos] - theta[f.hand_pos]
             theta_ref[f.hand_pos] -= g * ((g @ err) / gg)
 
+    def _pusher_twist(self, f: _Finger, cmd, contact_points, w, T_PB0, X_WO) -> np.ndarray:
+        """Eq. 3 for a pusher: ``Ad(T_B0M) [s, 0, 0, 0, 0, 0]`` with the pinch frame ``M``.
+
+        ``M`` is set when the pusher starts (fixed to the object until the pinch ends): origin
+        at the midpoint of the pinch contacts, x along their line, oriented so that a
+        positive ``s`` turns the object the way the pusher pushes (along its normal).
+        """
+        pair = fingers_in(cmd, "pinch")
+        if self.pinch_frame is None:
+            if len(pair) < 2 or not all(k in contact_points for k in pair[:2]):
+                return np.zeros(6)
+            T_B0M = pinch_frame(contact_points[pair[0]], contact_points[pair[1]], X_WO)
+            T_WM = X_WO @ T_B0M
+            x, o = T_WM[:3, 0], T_WM[:3, 3]
+            if np.cross(x, w.p_W0 - o) @ w.n_W < 0.0:  # flip x (and z) so +s pushes
+                T_B0M = T_B0M @ np.diag([-1.0, 1.0, -1.0, 1.0])
+            self.pinch_frame = T_B0M
+            self.pinch_R_PM0 = (T_PB0 @ T_B0M)[:3, :3]
+            self.pusher_finger = f.number
+        return pusher_object_twist(self.pinch_frame, cmd.s)
+
+    def _pinch_observations(self, T_PB0, witness, X_WO) -> dict:
+        """Events of a pin-pusher: the rotation about the pinch axis, the pusher's side."""
+        if self.pinch_frame is None:
+            return {}
+        R_PM = T_PB0[:3, :3] @ self.pinch_frame[:3, :3]
+        angle = float(log_so3(self.pinch_R_PM0.T @ R_PM)[0])
+        out = {"pinch_angle": angle}
+        k = self.pusher_finger
+        if k is not None:
+            wk = witness[k]
+            T_WM = X_WO @ self.pinch_frame
+            side = np.cross(T_WM[:3, 0], wk.p_W0 - T_WM[:3, 3]) @ wk.n_W
+            out["pusher_side"] = float(np.sign(side))
+        return out
+
     # ------------------------------------------------------------------ the loop
     def _update(self, context, discrete_state) -> EventStatus:
         import time
@@ -266,27 +317,38 @@ class HomController(LeafSystem):
         # Witness pairs are computed on demand: for commanded fingers, and for the fingers a
         # phase condition asks about.
         witness = _LazyWitness(query, self.fingers, self.obj_id)
+        extra = self._pinch_observations(T_PB0, witness, X_WO)
         obs_fn = lambda tp: Observation(  # noqa: E731
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
-            object_height=float(X_WO[2, 3]))
+            object_height=float(X_WO[2, 3]), extra=extra)
         cmd = self.timeline.update(obs_fn, t)
         self.commanded = cmd
 
         rec = StepLog(t=t, phase=self.timeline.phase.name, q=q.copy(), v=v.copy(),
                       theta_ref=theta_ref, u_ref=u_ref, object_twist=V_PB0.copy(),
-                      object_pose=X_WO)
-        active = [f for f in self.fingers if cmd.finger(f.number).mode != "hold"]
+                      object_pose=X_WO, wall=t_wall)
+        order = {"pinch": 0, "tripod": 0, "free": 1, "pusher": 2}
+        active = sorted((f for f in self.fingers if cmd.finger(f.number).mode != "hold"),
+                        key=lambda f: order[cmd.finger(f.number).mode])
+        pushers = fingers_in(cmd, "pusher")
+        if not pushers and not fingers_in(cmd, "pinch"):
+            self.pinch_frame = None
+        contact_points: dict[int, np.ndarray] = {}
         # Hydroelastic contact patches, only when a commanded finger is near the object.
         patches = {}
+        tg = time.perf_counter()
         if any(witness[f.number].distance < self.gains.contact_query_distance for f in active):
             patches = finger_contact_patches(
                 query, {f.number: set(f.geom_ids) for f in active}, self.obj_id)
+        rec.gcf_s = time.perf_counter() - tg
         pinch = fingers_in(cmd, "pinch")
         v_sep_shared = shared_separation(cmd, "pinch")
         t_solve = 0.0
         imp: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        rec.n_polygons = sum(p.n_faces for p in patches.values())
         for f in active:
             fc = cmd.finger(f.number)
+            tg = time.perf_counter()
             w = witness[f.number]
             rec.distance[f.number] = w.distance
             X_WB1 = plant.EvalBodyPoseInWorld(ctx, f.body).GetAsMatrix4()
@@ -311,6 +373,8 @@ class HomController(LeafSystem):
                     est.stop(f.number)
             rec.contact[f.number] = in_contact
             rec.normal[f.number] = n_W
+            contact_points[f.number] = p_act_W
+            rec.gcf_s += time.perf_counter() - tg
             T_PB1 = T_PW @ X_WB1
             T_L1B1 = gcf.T_L1B1
             T_L1B0 = gcf.T_L1B0(T_PB1, T_PB0)
@@ -320,6 +384,10 @@ class HomController(LeafSystem):
             Ad0 = adjoint(T_L1B0)
             A = Ad1 @ J1[:, f.v_idx]
             V0_ref = cmd.object_twist
+            if fc.mode == "pusher":
+                V0_ref = self._pusher_twist(f, cmd, contact_points, w, T_PB0, X_WO)
+            elif pushers and fc.mode == "pinch":
+                V0_ref = np.zeros(6)  # the pinch holds while the pusher turns the object
             b = -Ad0 @ V0_ref
             v_ref = fc.v_ref
             if fc.mode == "pinch" and v_sep_shared is not None:
@@ -335,9 +403,11 @@ class HomController(LeafSystem):
             u = f.planner.solve(A, b, v_ref, theta[f.hand_pos], f.healthy,
                                 self.weights_for(fc.zero_weights))
             t_solve += time.perf_counter() - ts
+            rec.n_solves += 1
             u_ref[f.hand_pos] = u
             rec.v_ref[f.number] = v_ref
             rec.v_meas[f.number] = Ad1 @ (J1 @ v) - Ad0 @ V_PB0
+            rec.object_ref[f.number] = V0_ref
             if fc.force > 0.0 and w.distance < self.gains.impedance_engage_distance:
                 pen = max(0.0, -w.distance)
                 F = self.gains.k_impedance * max(0.0, fc.force - pen)
@@ -345,10 +415,15 @@ class HomController(LeafSystem):
         for k in self.watch:
             rec.clearance[k] = min_distance(query, self.fingers[k - 1].all_ids, self.obj_id)
         forces = equal_pinch_force({k: v_[0] for k, v_ in imp.items()}, pinch)
+        forces = equal_pinch_force(forces, fingers_in(cmd, "tripod"))
         rec.force = forces
+        rec.pinch_frame = None if self.pinch_frame is None else self.pinch_frame.copy()
 
         theta_ref = np.clip(theta_ref + CONTROL_PERIOD * u_ref, self.lower, self.upper)
-        self._release_normal(imp, theta, theta_ref)
+        # Pinch and tripod fingers regulate their normal force; a pusher drives the object
+        # kinematically (eq. 3) with the impedance force on top.
+        self._release_normal({k: v_ for k, v_ in imp.items()
+                              if cmd.finger(k).mode in ("pinch", "tripod")}, theta, theta_ref)
         # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
         M = plant.CalcMassMatrix(ctx)
         Cv = plant.CalcBiasTerm(ctx)

@@ -50,8 +50,12 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
               gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = (),
               hand_path: list[str] | None = None, cameras=(),
               align_object_to_pinch: tuple[int, int] | None = None,
-              estimate_contact: bool = True) -> Run:
-    """The simulation diagram for one hand, object and timeline."""
+              estimate_contact: bool = True, extra=None) -> Run:
+    """The simulation diagram for one hand, object and timeline.
+
+    ``extra(builder, sim)``, if given, is called just before ``builder.Build()`` (to add,
+    e.g., a Meshcat visualizer).
+    """
     from hom.hands.search import require_description
     from hom.sim.render import add_camera
     from hom.sim.scene import set_initial_state
@@ -88,6 +92,8 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     builder.Connect(ctrl.GetOutputPort("palm_desired_state"),
                     plant.get_desired_state_input_port(sim.palm_base))
     cams = [add_camera(builder, sim.scene_graph, X) for X in cameras]
+    if extra is not None:
+        extra(builder, sim)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ctx = simulator.get_mutable_context()
