@@ -155,7 +155,7 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
         X_WO = kin.X_WP().multiply(RigidTransform(R_PO, c))
         top_W = X_WO.multiply([0, 0, cylinder.height / 2 - grasp_below_top])
         res = [
-            30.0 * (w1.distance - clearance), 30.0 * (w2.distance - clearance),
+            100.0 * (w1.distance - clearance), 100.0 * (w2.distance - clearance),
             wn[0] * (w1.n_W @ w2.n_W + 1.0),
             wn[0] * (w1.n_W @ up_W), wn[0] * (w2.n_W @ up_W),
             10.0 * ((w1.p_W0 - top_W) @ up_W), 10.0 * ((w2.p_W0 - top_W) @ up_W),

@@ -10,7 +10,8 @@ Per update (DESIGN "The pipeline"):
 5. The palm's desired pose integrates the commanded palm body twist; stiff implicit PD
    (SAP) tracks it, with gravity feed-forward.
 
-Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``actuation`` (out,
+Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``contact_results``
+(in, the plant's, for the hydroelastic contact surfaces), ``actuation`` (out,
 the plant's full actuation vector), ``palm_desired_state`` (out, for the palm base PD).
 """
 
@@ -21,13 +22,19 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import QueryObject
+from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from hom.commands import Command, Observation, Timeline
 from hom.gcf import SEP, gcf_from_witness
 from hom.planner import FingerPlanner, PlannerWeights, clamp_separation
-from hom.sim.queries import finger_contact_patches, min_distance, witness_pair
+from hom.sim.queries import (
+    finger_contact_patches,
+    min_distance,
+    plant_contact_surfaces,
+    witness_pair,
+)
 from hom.sim.scene import SceneInfo, finger_geometries
 from hom.spatial import adjoint, exp_twist, inv_T, log_so3, rpy_from_rotation
 from hom.subassembly import (
@@ -159,6 +166,8 @@ class HomController(LeafSystem):
         self.state_port = self.DeclareVectorInputPort("plant_state", nx)
         self.query_port = self.DeclareAbstractInputPort(
             "query", AbstractValue.Make(QueryObject()))
+        self.contact_port = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
         nh = len(names)
         # Discrete state: [theta_ref (nh), u_ref (nh), tau (n_act), palm q_des (6), palm v_des (6)]
         self._sl = {
@@ -338,8 +347,9 @@ class HomController(LeafSystem):
         patches = {}
         tg = time.perf_counter()
         if any(witness[f.number].distance < self.gains.contact_query_distance for f in active):
+            surfaces = plant_contact_surfaces(self.contact_port.Eval(context))
             patches = finger_contact_patches(
-                query, {f.number: set(f.geom_ids) for f in active}, self.obj_id)
+                surfaces, {f.number: set(f.geom_ids) for f in active}, self.obj_id)
         rec.gcf_s = time.perf_counter() - tg
         pinch = fingers_in(cmd, "pinch")
         v_sep_shared = shared_separation(cmd, "pinch")

@@ -70,35 +70,42 @@ def centre_of_pressure(surface, finger_side_is_M: bool) -> ContactPatch:
     else:
         mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
     n = mesh.num_elements()
-    acc = np.zeros(3)
-    nacc = np.zeros(3)
-    wsum = area = 0.0
+    C = np.empty((n, 3))
+    W = np.empty(n)
+    A = np.empty(n)
+    best, best_w = 0, -1.0
     for f in range(n):
         c = mesh.element_centroid(f)
         a = mesh.area(f)
-        p = max(field.EvaluateCartesian(f, c), 0.0)
-        w = a * p
-        acc += w * c
-        nacc += a * mesh.face_normal(f)
-        wsum += w
-        area += a
-    cop = acc / wsum if wsum > 0 else np.asarray(mesh.centroid(), float)
-    # Drake's face normals point out of N into M; orient them out of the object.
-    nrm = nacc / (np.linalg.norm(nacc) or 1.0)
+        w = a * max(field.EvaluateCartesian(f, c), 0.0)
+        C[f], A[f], W[f] = c, a, w
+        if w > best_w:
+            best, best_w = f, w
+    wsum, area = float(W.sum()), float(A.sum())
+    cop = (W @ C) / wsum if wsum > 0 else np.asarray(mesh.centroid(), float)
+    # Drake's face normals point out of N into M; orient them out of the object. The normal
+    # of the face carrying the most pressure stands for the patch (faces of one patch are
+    # nearly coplanar; this saves a binding call per face).
+    nrm = np.asarray(mesh.face_normal(best), float)
+    nrm = nrm / (np.linalg.norm(nrm) or 1.0)
     if not finger_side_is_M:
         nrm = -nrm
     return ContactPatch(cop, nrm, float(area), int(n), float(wsum))
 
 
-def finger_contact_patches(query, finger_ids: dict[int, set], object_id) -> dict:
+def plant_contact_surfaces(contact_results) -> list:
+    """The hydroelastic contact surfaces the plant computed for its last step (no new query)."""
+    return [contact_results.hydroelastic_contact_info(i).contact_surface()
+            for i in range(contact_results.num_hydroelastic_contacts())]
+
+
+def finger_contact_patches(surfaces, finger_ids: dict[int, set], object_id) -> dict:
     """Per finger number, the merged contact patch with the object (fingers without contact absent).
 
-    One ``ComputeContactSurfaces`` call serves every finger; a finger body with several
-    geometries in contact merges them, weighted by their pressure integrals.
+    ``surfaces`` are the scene's hydroelastic contact surfaces (from the plant's contact
+    results, :func:`plant_contact_surfaces`); a finger body with several geometries in
+    contact merges them, weighted by their pressure integrals.
     """
-    from pydrake.geometry import HydroelasticContactRepresentation
-
-    surfaces = query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
     owner = {gid: k for k, ids in finger_ids.items() for gid in ids}
     merged: dict[int, list[ContactPatch]] = {}
     for s in surfaces:

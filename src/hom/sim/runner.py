@@ -88,6 +88,8 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
         ctrl.surfaces = ContactEstimator(sim, list(range(1, len(sim.fingers) + 1)))
     builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
     builder.Connect(sim.scene_graph.get_query_output_port(), ctrl.GetInputPort("query"))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    ctrl.GetInputPort("contact_results"))
     builder.Connect(ctrl.GetOutputPort("actuation"), plant.get_actuation_input_port())
     builder.Connect(ctrl.GetOutputPort("palm_desired_state"),
                     plant.get_desired_state_input_port(sim.palm_base))

@@ -41,19 +41,19 @@ healthy:                              # rad; must equal the joints' healthy valu
   pinky_mcp_flex: 0.35
   pinky_pip: 0.45
   pinky_dip: 0.25
-pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 18.9, 5.4 mm)
+pregrasp:   # near pinching the cylinder with fingers 1 and 2 (distances 11.5, 12.9 mm)
   palm_in_object:   # palm pose in the cylinder frame (centre, z up)
-    xyz: [-0.038535, 0.047655, 0.102858]
+    xyz: [-0.025150, 0.052622, 0.149988]
     rpy: [0.000000, 1.570796, 0.000000]
   joints:
-    thumb_cmc_abd: 0.68384
-    thumb_cmc_flex: 0.32825
-    thumb_mcp: 0.05788
-    thumb_ip: 0.73356
-    index_mcp_abd: -0.34479
-    index_mcp_flex: -0.30000
-    index_pip: 0.60242
-    index_dip: 1.29928
+    thumb_cmc_abd: 0.35396
+    thumb_cmc_flex: 0.62690
+    thumb_mcp: 0.08583
+    thumb_ip: 0.01498
+    index_mcp_abd: -0.34982
+    index_mcp_flex: -0.28918
+    index_pip: 0.26474
+    index_dip: 0.20342
     middle_mcp_abd: 0.00000
     middle_mcp_flex: 0.35000
     middle_pip: 0.45000
