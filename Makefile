@@ -8,7 +8,7 @@ export HOM_HAND_PATH ?= $(SHARED)/hands:$(SHARED)/hands_upstream
 HAND ?= all
 OUT ?= results
 
-.PHONY: run test test-slow lint bench clean
+.PHONY: run test test-slow lint bench clean browser
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run make PYTHON=/path/to/python3.11"; exit 2; }
@@ -18,9 +18,16 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/hom run free-motion --hand $(HAND) --out $(OUT)
+	$(BIN)/hom run pinch-twist --hand $(HAND) --out $(OUT)
 
-test: $(STAMP)
+# Headless Chromium for the teleop page test (Debian's package); best effort: without apt
+# (or root) the test skips with a reason and `make test` goes on.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+	  >/dev/null 2>&1; } || echo "note: chromium not installed; the browser test will skip"
+
+test: $(STAMP) browser
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/pytest -q
 

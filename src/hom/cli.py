@@ -3,6 +3,10 @@
     hom hands                                   list hands and where each was found
     hom run EXPERIMENT --hand NAME|all [--out DIR]
     hom hand pregrasp CONFIG                    (re)compute a config's pregrasp section
+    hom hand init PATH --out hand.yaml          onboard a vendor's URDF/MJCF: write a config
+    hom hand check CONFIG                       self-test a hand and print a report
+    hom teleop --hand NAME [--object NAME]      drive the hand from sliders in Meshcat
+    hom replay FILE [--out DIR]                 replay a recorded timeline headless
 
 Bad input (an unknown hand, a missing description, a config naming a link that does not
 exist, ...) prints one line and exits with code 2; an experiment that runs but fails its
@@ -22,6 +26,7 @@ from hom.errors import HomError
 EXPERIMENTS = {
     "free-motion": "hom.experiments.free_motion",
     "pinch-twist": "hom.experiments.pinch_twist",
+    "pin-pusher": "hom.experiments.pin_pusher",
 }
 
 
@@ -100,6 +105,75 @@ def cmd_hand_pregrasp(args) -> int:
     return 0
 
 
+def cmd_teleop(args) -> int:
+    from hom.hands.search import load_hand
+    from hom.recording import object_spec
+    from hom.teleop.session import TeleopSession
+    from hom.teleop.viz import start_meshcat
+
+    cfg = load_hand(args.hand)
+    cylinder = object_spec(args.object)
+    meshcat = start_meshcat(args.port)
+    print(f"hom teleop: {cfg.name} in Meshcat at {meshcat.web_url()}", flush=True)
+    session = TeleopSession(cfg, meshcat, cylinder=cylinder, hand_path=args.hand_path,
+                            record_path=Path(args.record) if args.record else None,
+                            record_dir=Path(args.record_dir),
+                            realtime_rate=args.realtime_rate)
+    print("hom teleop: serving (Ctrl-C to stop)", flush=True)
+    try:
+        session.serve(args.duration)
+    except KeyboardInterrupt:
+        print("hom teleop: stopped", file=sys.stderr)
+    finally:
+        if args.record:
+            session.save(Path(args.record))
+        session.close()
+    return 1 if session.errors else 0
+
+
+def cmd_replay(args) -> int:
+    from hom.replay import replay_file
+
+    path = Path(args.file)
+    out = Path(args.out) if args.out else Path("results") / "replay" / path.stem
+    res = replay_file(path, out, hand_path=args.hand_path, progress=not args.quiet)
+    print(f"{res.hand}: success={res.success} rtf={res.real_time_factor:.2f} "
+          f"sha256={res.metrics['trajectory_sha256'][:12]} -> {out}")
+    for note in res.notes:
+        print(f"  note: {note}")
+    return 0 if res.success else 1
+
+
+def cmd_hand_init(args) -> int:
+    from hom.hands.onboard import init_hand
+
+    r = init_hand(Path(args.path), Path(args.out), name=args.name, mesh_units=args.mesh_units,
+                  pregrasp=not args.no_pregrasp, hand_path=args.hand_path)
+    det = r.detection
+    dofs = ", ".join(f"{f.name} {len(f.joints)}" for f in det.fingers)
+    print(f"{r.config_path}: hand {det.source.name}, palm {det.palm}, {len(det.fingers)} "
+          f"fingers ({dofs} joints), meshes in {det.prepared.mesh_units}")
+    for f in det.fingers:
+        print(f"  {f.name:<7} body {f.body:<28} joints {', '.join(f.joints)}")
+    for w in det.prepared.warnings + det.notes:
+        print(f"  warning: {w}")
+    if r.pregrasp is not None:
+        d = r.pregrasp.distances
+        print(f"  pregrasp: finger distances {d[0] * 1e3:.1f}, {d[1] * 1e3:.1f} mm; "
+              f"others >= {r.pregrasp.min_other_clearance * 1e3:.1f} mm")
+    print(f"  done in {r.seconds:.1f} s; next: hom hand check {r.config_path}")
+    return 0
+
+
+def cmd_hand_check(args) -> int:
+    from hom.hands.check import check_hand
+    from hom.hands.search import load_hand
+
+    report = check_hand(load_hand(args.config), hand_path=args.hand_path)
+    print(report.text())
+    return 0 if report.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hom", description=__doc__.split("\n\n")[0])
     p.add_argument("--hand-path", action="append", default=[], metavar="DIR",
@@ -115,6 +189,30 @@ def build_parser() -> argparse.ArgumentParser:
     hsub = h.add_subparsers(dest="hand_command", required=True)
     pg = hsub.add_parser("pregrasp", help="compute and write a config's pregrasp")
     pg.add_argument("config")
+    hi = hsub.add_parser("init", help="onboard a vendor's hand description (URDF or MJCF)")
+    hi.add_argument("path", help="the vendor's .urdf or MuJoCo .xml file")
+    hi.add_argument("--out", required=True, help="the hand config to write (hand.yaml)")
+    hi.add_argument("--name", help="the hand's name (default: from the file and folder)")
+    hi.add_argument("--mesh-units", default="auto", choices=("auto", "m", "mm"),
+                    help="units of the mesh files (default: detected from their size)")
+    hi.add_argument("--no-pregrasp", action="store_true", help="skip the pregrasp search")
+    hc = hsub.add_parser("check", help="load a hand and run a short self-test")
+    hc.add_argument("config", help="a hand name or a config path")
+    t = sub.add_parser("teleop", help="teleoperate a hand from sliders in Meshcat (localhost)")
+    t.add_argument("--hand", required=True, help="a hand name or a config path")
+    t.add_argument("--object", default="cylinder", help="the object (default: cylinder)")
+    t.add_argument("--port", type=int, help="Meshcat port (default: first free of 7000-7099)")
+    t.add_argument("--duration", type=float, help="stop after this much sim time (s)")
+    t.add_argument("--realtime-rate", type=float, default=1.0,
+                   help="target real-time rate (0: as fast as possible; default 1)")
+    t.add_argument("--record", metavar="FILE",
+                   help="save the session here on exit (and on the Record button)")
+    t.add_argument("--record-dir", default="recordings",
+                   help="where the Record button saves without --record (default recordings/)")
+    rp = sub.add_parser("replay", help="replay a recorded timeline headless")
+    rp.add_argument("file", help="a timeline file (from hom teleop or hom.recording)")
+    rp.add_argument("--out", help="output folder (default results/replay/NAME)")
+    rp.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -139,6 +237,14 @@ def _main(argv: list[str] | None = None) -> int:
             return cmd_run(args)
         if args.command == "hand" and args.hand_command == "pregrasp":
             return cmd_hand_pregrasp(args)
+        if args.command == "hand" and args.hand_command == "init":
+            return cmd_hand_init(args)
+        if args.command == "hand" and args.hand_command == "check":
+            return cmd_hand_check(args)
+        if args.command == "teleop":
+            return cmd_teleop(args)
+        if args.command == "replay":
+            return cmd_replay(args)
     except HomError as e:
         print(f"hom: error: {e}", file=sys.stderr)
         return 2

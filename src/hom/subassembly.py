@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from hom.commands import Command
-from hom.gcf import SEP
+from hom.gcf import SEP, frame_from_normal
 from hom.spatial import adjoint, inv_T, make_T
 
 
@@ -57,6 +57,68 @@ def pinch_frame(p_W1: np.ndarray, p_W2: np.ndarray, T_WB0: np.ndarray,
 def pusher_object_twist(T_B0M: np.ndarray, s: float) -> np.ndarray:
     """Eq. 3: the pusher's reference object body twist ``Ad(T_B0M) [s, 0, 0, 0, 0, 0]``."""
     return adjoint(T_B0M) @ np.array([s, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def pinch_axis_W(p_W1: np.ndarray, p_W2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pinch axis (unit, from contact 1 to 2) and its origin (the midpoint), world frame."""
+    x = np.asarray(p_W2, float) - np.asarray(p_W1, float)
+    nx = np.linalg.norm(x)
+    if nx < 1e-9:
+        raise ValueError("pinch contacts coincide; the pinch axis is undefined")
+    return x / nx, 0.5 * (np.asarray(p_W1, float) + np.asarray(p_W2, float))
+
+
+def push_direction(x_W: np.ndarray, axis_W: np.ndarray, away_W: np.ndarray) -> np.ndarray:
+    """The unit direction that turns the object about the pinch axis ``x_W``, away from the palm.
+
+    A point on the object's longitudinal axis ``axis_W`` moves along ``x_W x axis_W`` when the
+    object turns about ``x_W`` (eq. 3 with M's x along ``x_W``); its sign is chosen so that it
+    points along ``away_W`` (e.g. from the palm to the object).
+    """
+    d = np.cross(x_W, axis_W)
+    nd = np.linalg.norm(d)
+    if nd < 1e-9:
+        raise ValueError("the object's axis is along the pinch axis; no push direction")
+    d /= nd
+    return d if d @ away_W >= 0.0 else -d
+
+
+def pusher_guidance(x_W: np.ndarray, o_W: np.ndarray, axis_W: np.ndarray, d_W: np.ndarray,
+                    p_W0: np.ndarray, n_W: np.ndarray, y_hint_W: np.ndarray) -> dict[str, float]:
+    """Where a free finger is relative to the pinch, for a finger about to become a pusher.
+
+    ``x_W, o_W``: the pinch axis and origin (M's x and origin); ``axis_W``: the object's
+    longitudinal axis (from the pinch toward the object's end away from it is ``-axis_W``);
+    ``d_W``: the push direction (:func:`push_direction`); ``p_W0, n_W``: the finger's closest
+    point on the object and its GCF normal (L1.x, finger toward object); ``y_hint_W``: the
+    finger's distal joint axis (L1.y's hint, as in :func:`hom.gcf.gcf_from_witness`).
+
+    Returns ``along`` (``n . x_M``: 0 when pushing can turn the object about the pinch axis),
+    ``facing`` (``n . d``: +1 on the palm side pushing away, -1 on the far side), ``below``
+    (distance of the closest point below the pinch along the object axis, m, the lever arm),
+    ``side`` (the sign of ``(x_M x (p0 - o)) . n``: +1 if pushing along ``n`` turns the object
+    positively about ``x_M``), and the tangential directions (in L1's y and z, unit or zero)
+    that move the finger toward the object's ``-d`` side, turning the normal toward ``+d``
+    (``to_push_y/z``), and move the closest point away
+    from the pinch along the object (``down_y/z``), and around the object toward the pinch
+    contact on the finger's side (``around_y/z``, to leave a side where ``to_push`` vanishes).
+    """
+    n = np.asarray(n_W, float)
+    R = frame_from_normal(n, y_hint_W)
+    ly, lz = R[:, 1], R[:, 2]
+    r = np.asarray(p_W0, float) - np.asarray(o_W, float)
+
+    def tangential(v: np.ndarray) -> tuple[float, float]:
+        a, b = float(v @ ly), float(v @ lz)
+        m = np.hypot(a, b)
+        return (a / m, b / m) if m > 1e-9 else (0.0, 0.0)
+
+    ty, tz = tangential(-np.asarray(d_W, float))  # the finger goes to the -d side: n -> +d
+    dy, dz = tangential(-np.asarray(axis_W, float))
+    ay, az = tangential(x_W * (1.0 if r @ x_W >= 0.0 else -1.0))
+    return {"along": float(n @ x_W), "facing": float(n @ d_W), "below": float(-(r @ axis_W)),
+            "side": float(np.sign(np.cross(x_W, r) @ n)), "to_push_y": ty, "to_push_z": tz,
+            "down_y": dy, "down_z": dz, "around_y": ay, "around_z": az}
 
 
 def equal_pinch_force(forces: dict[int, float], pair: list[int]) -> dict[int, float]:

@@ -17,6 +17,7 @@ the plant's full actuation vector), ``palm_desired_state`` (out, for the palm ba
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -285,24 +286,52 @@ class HomController(LeafSystem):
         return pusher_object_twist(self.pinch_frame, cmd.s)
 
     def _pinch_observations(self, T_PB0, witness, X_WO) -> dict:
-        """Events of a pin-pusher: the rotation about the pinch axis, the pusher's side."""
-        if self.pinch_frame is None:
-            return {}
-        R_PM = T_PB0[:3, :3] @ self.pinch_frame[:3, :3]
-        angle = float(log_so3(self.pinch_R_PM0.T @ R_PM)[0])
-        out = {"pinch_angle": angle}
-        k = self.pusher_finger
-        if k is not None:
-            wk = witness[k]
+        """Events of a pin-pusher: the rotation about the pinch axis, where the pusher is.
+
+        ``pinch_angle`` (rad, about M's x since M was set) and ``pusher_side`` (the pusher's
+        side of the pinch axis, eq. 3's M) while M exists. While a pinch holds and a free or
+        pusher finger ``k`` is commanded, :func:`hom.subassembly.pusher_guidance` about the
+        pinch axis (M's, or before M the line between the pinch fingers' closest points),
+        as ``{key}_{k}``: ``along`` (n . x_M), ``facing``, ``below``, ``side``,
+        ``to_push_y/z``, ``down_y/z``. Costs one 3x3 frame per such finger.
+        """
+        from hom.subassembly import pinch_axis_W, push_direction, pusher_guidance
+
+        out: dict = {}
+        cmd = self.commanded
+        if self.pinch_frame is not None:
+            R_PM = T_PB0[:3, :3] @ self.pinch_frame[:3, :3]
+            out["pinch_angle"] = float(log_so3(self.pinch_R_PM0.T @ R_PM)[0])
             T_WM = X_WO @ self.pinch_frame
-            side = np.cross(T_WM[:3, 0], wk.p_W0 - T_WM[:3, 3]) @ wk.n_W
-            out["pusher_side"] = float(np.sign(side))
+            x, o = T_WM[:3, 0], T_WM[:3, 3]
+            k = self.pusher_finger
+            if k is not None:
+                wk = witness[k]
+                out["pusher_side"] = float(np.sign(np.cross(x, wk.p_W0 - o) @ wk.n_W))
+        else:
+            pair = fingers_in(cmd, "pinch")
+            if len(pair) < 2:
+                return out
+            x, o = pinch_axis_W(witness[pair[0]].p_W0, witness[pair[1]].p_W0)
+        others = [k for k, fc in cmd.fingers.items() if fc.mode in ("free", "pusher")]
+        if not others:
+            return out
+        axis = X_WO[:3, 2] if (o - X_WO[:3, 3]) @ X_WO[:3, 2] >= 0.0 else -X_WO[:3, 2]
+        X_WP = X_WO @ inv_T(T_PB0)
+        try:
+            d = push_direction(x, axis, X_WO[:3, 3] - X_WP[:3, 3])
+        except ValueError:
+            return out
+        for k in others:
+            f = self.fingers[k - 1]
+            wk = witness[k]
+            R_WB1 = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).rotation().matrix()
+            g = pusher_guidance(x, o, axis, d, wk.p_W0, wk.n_W, R_WB1 @ f.axis_B)
+            out.update({f"{key}_{k}": val for key, val in g.items()})
         return out
 
     # ------------------------------------------------------------------ the loop
     def _update(self, context, discrete_state) -> EventStatus:
-        import time
-
         t_wall = time.perf_counter()
         t = context.get_time()
         x = self.state_port.Eval(context)
@@ -403,11 +432,14 @@ class HomController(LeafSystem):
             if fc.mode == "pinch" and v_sep_shared is not None:
                 v_ref = v_ref.copy()
                 v_ref[SEP] = v_sep_shared
-            if in_contact or fc.force > 0.0:
-                # The normal direction belongs to the impedance controller.
+            if fc.force > 0.0:
+                # Under a force command the normal direction belongs to the impedance
+                # controller.
                 v_ref = v_ref.copy()
                 v_ref[SEP] = 0.0
             else:
+                # Anti-windup: no approach within the clamp distance (and none in contact);
+                # backing off stays allowed.
                 v_ref = clamp_separation(v_ref, w.distance, self.gains.antiwindup_distance)
             ts = time.perf_counter()
             u = f.planner.solve(A, b, v_ref, theta[f.hand_pos], f.healthy,

@@ -65,7 +65,9 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     X_WP0 = palm_start_pose(config, cylinder)
     builder = DiagramBuilder()
     sim = build_scene(builder, config, X_WP0, cylinder, settings, hand_path)
-    model = build_scene(None, config, X_WP0, cylinder, settings, hand_path, with_geometry=False)
+    # The controller's model is the plant itself, with a context of its own (kinematics and
+    # dynamics only; no second copy of the hand to build or keep consistent).
+    model = sim
     plant = sim.plant
     q_start_ctx = plant.CreateDefaultContext()
     q_hand = dict(config.healthy)

@@ -119,6 +119,7 @@ class SceneInfo:
 def description_urdf(config: HandConfig, hand_path: list[str] | None = None) -> Path:
     """The prepared (palm-rooted, absolute-path) URDF for a hand config."""
     loc = require_description(config, hand_path)
+    units = str(config.extra.get("mesh_units", "auto"))
     if loc.generated:
         import tempfile
 
@@ -127,8 +128,8 @@ def description_urdf(config: HandConfig, hand_path: list[str] | None = None) -> 
         name = config.description[len(GENERATED_PREFIX):]
         with tempfile.TemporaryDirectory() as tmp:
             src = write_custom_hand(name, Path(tmp))
-            return prepare_urdf(src, config.palm)
-    return prepare_urdf(loc.path, config.palm)
+            return prepare_urdf(src, config.palm, mesh_units=units)
+    return prepare_urdf(loc.path, config.palm, mesh_units=units)
 
 
 def _dummy_inertia() -> SpatialInertia:

@@ -1,0 +1,1 @@
+"""Teleoperation in the browser (paper Methods E): live timeline, sliders, Meshcat."""

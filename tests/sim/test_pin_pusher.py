@@ -1,0 +1,115 @@
+"""Experiment 3's pusher sub-assembly: eq. 3, the pinch frame M, the pusher's guidance.
+
+The unit tests are pure (no simulation); the full pin-pusher run is marked slow.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hom.spatial import exp_twist, inv_T, log_T, make_T, rotation_from_rpy
+from hom.subassembly import (
+    pinch_axis_W,
+    pinch_frame,
+    push_direction,
+    pusher_guidance,
+    pusher_object_twist,
+)
+
+RNG = np.random.default_rng(3)
+
+
+def _random_T() -> np.ndarray:
+    return make_T(rotation_from_rpy(RNG.uniform(-np.pi, np.pi, 3)), RNG.uniform(-0.1, 0.1, 3))
+
+
+@pytest.mark.parametrize("s", [0.7, -0.35])
+def test_pusher_twist_is_rotation_about_M_x(s):
+    """Eq. 3: the object body twist of turning about M's x axis at rate s (finite difference)."""
+    T_PB0, T_B0M = _random_T(), _random_T()
+    h = 1e-6
+    # M fixed to the object turns about its own x axis: T_PM(t) = T_PM(0) exp([s e_x; 0] t).
+    T_PM = T_PB0 @ T_B0M
+    T_PB0_h = T_PM @ exp_twist(np.array([s, 0, 0, 0, 0, 0]) * h) @ inv_T(T_B0M)
+    fd = log_T(inv_T(T_PB0) @ T_PB0_h) / h
+    V = pusher_object_twist(T_B0M, s)
+    np.testing.assert_allclose(V, fd, atol=1e-6)
+    # The points on the pinch axis do not move: the pinch is a revolute joint.
+    for a in (-0.02, 0.0, 0.03):
+        p_B0 = (T_B0M @ np.array([a, 0, 0, 1.0]))[:3]
+        v = V[3:] + np.cross(V[:3], p_B0)
+        np.testing.assert_allclose(v, 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(V[:3]), abs(s))
+    np.testing.assert_allclose(pusher_object_twist(T_B0M, 0.0), 0.0)
+
+
+def test_pinch_frame_properties():
+    T_WB0 = _random_T()
+    p1, p2 = RNG.uniform(-0.05, 0.05, 3), RNG.uniform(-0.05, 0.05, 3)
+    T_B0M = pinch_frame(p1, p2, T_WB0)
+    T_WM = T_WB0 @ T_B0M
+    R = T_WM[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(T_WM[:3, 3], 0.5 * (p1 + p2), atol=1e-12)  # the midpoint
+    np.testing.assert_allclose(R[:, 0], (p2 - p1) / np.linalg.norm(p2 - p1), atol=1e-12)
+    # y: the object's z axis made orthogonal to x (the default hint).
+    z0 = T_WB0[:3, 2]
+    y = z0 - R[:, 0] * (z0 @ R[:, 0])
+    np.testing.assert_allclose(R[:, 1], y / np.linalg.norm(y), atol=1e-12)
+    # Fixed to the object: the same contacts seen after moving object and contacts together.
+    T = _random_T()
+    q1, q2 = (T @ np.append(p1, 1.0))[:3], (T @ np.append(p2, 1.0))[:3]
+    np.testing.assert_allclose(pinch_frame(q1, q2, T @ T_WB0), T_B0M, atol=1e-12)
+    x, o = pinch_axis_W(p1, p2)
+    np.testing.assert_allclose(x, R[:, 0], atol=1e-12)
+    np.testing.assert_allclose(o, T_WM[:3, 3], atol=1e-12)
+    with pytest.raises(ValueError):
+        pinch_frame(p1, p1, T_WB0)
+
+
+def test_push_direction_and_guidance_on_a_hanging_cylinder():
+    """Cylinder along z, pinched along y at its top, palm at -x: the push direction is +x."""
+    x, o, axis = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 0.03]), np.array([0, 0, 1.0])
+    d = push_direction(x, axis, away_W=np.array([0.07, 0.0, -0.1]))
+    np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(push_direction(x, axis, np.array([-1.0, 0, 0])), -d)
+    # Finger on the palm side, 25 mm below the pinch, normal +x: ready to push.
+    r = 0.015
+    p0 = np.array([-r, 0.0, 0.005])
+    g = pusher_guidance(x, o, axis, d, p0, np.array([1.0, 0, 0]), y_hint_W=np.array([0, 1.0, 0]))
+    assert g["along"] == pytest.approx(0.0)
+    assert g["facing"] == pytest.approx(1.0)
+    assert g["below"] == pytest.approx(0.025)
+    # Pushing along +x below the axis turns the object about -y = -x_M: side -1.
+    assert g["side"] == -1.0
+    # L1 = [x, y, z] = [+x, +y, +z]: moving down is -z; to_push vanishes once facing.
+    assert (g["down_y"], g["down_z"]) == pytest.approx((0.0, -1.0))
+    assert (g["to_push_y"], g["to_push_z"]) == pytest.approx((0.0, 0.0))
+    # Finger beside the pinch contact (normal along -x_M): along = -1, and the tangential
+    # direction to the palm side (-x, where the normal is +d) is +L1.z (y hint +z gives
+    # L1.y = +z, L1.z = -x).
+    p0 = np.array([0.0, r, 0.03])
+    g = pusher_guidance(x, o, axis, d, p0, np.array([0, -1.0, 0]), y_hint_W=np.array([0, 0, 1.0]))
+    assert g["along"] == pytest.approx(-1.0)
+    assert g["facing"] == pytest.approx(0.0)
+    assert g["below"] == pytest.approx(0.0)
+    # L1.z = x1 cross y1 = (-y) cross z = -x: the palm side -x is along +L1.z.
+    assert (g["to_push_y"], g["to_push_z"]) == pytest.approx((0.0, 1.0))
+    assert (g["down_y"], g["down_z"]) == pytest.approx((-1.0, 0.0))
+
+
+@pytest.mark.slow
+def test_pin_pusher_custom_a(tmp_path):
+    from hom.experiments import pin_pusher
+    from hom.hands.search import load_hand
+
+    res = pin_pusher.run(load_hand("custom_a"), tmp_path, progress=False)
+    m = res.metrics
+    assert (tmp_path / "pin-pusher-snapshots.png").stat().st_size > 0
+    assert m["rotation_push_deg"] >= 0.8 * pin_pusher.PUSH_DEG
+    assert m["rotation_pull_deg"] >= 0.8 * pin_pusher.PUSH_DEG
+    assert m["cycles"] == 2
+    assert m["tripod"] and not m["dropped"]
+    assert res.success
