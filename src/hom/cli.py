@@ -83,6 +83,10 @@ def cmd_run(args) -> int:
         all_ok &= res.success
         rows.append(res)
         print(f"{cfg.name}: success={res.success} rtf={res.real_time_factor:.2f} -> {out}")
+        if args.profile and "profile" in res.metrics:
+            from hom.experiments.common import format_profile
+
+            print(format_profile(res.metrics["profile"]))
         for note in res.notes:
             print(f"  note: {note}")
     if len(rows) > 1:
@@ -185,6 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--hand", required=True, help="a hand name, a config path, or 'all'")
     r.add_argument("--out", help="output folder (default results/EXPERIMENT)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--profile", action="store_true",
+                   help="print where the time went (simulation, geometry, planner, estimation)")
     h = sub.add_parser("hand", help="hand set-up tools")
     hsub = h.add_subparsers(dest="hand_command", required=True)
     pg = hsub.add_parser("pregrasp", help="compute and write a config's pregrasp")

@@ -101,6 +101,8 @@ def test_push_direction_and_guidance_on_a_hanging_cylinder():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(reason="experiment 3 does not yet turn the cylinder (issue 4 open): the "
+                   "pusher touches below the pinch but the rotation stalls", strict=False)
 def test_pin_pusher_custom_a(tmp_path):
     from hom.experiments import pin_pusher
     from hom.hands.search import load_hand

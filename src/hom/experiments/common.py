@@ -124,3 +124,30 @@ def step_tracking(phase: np.ndarray, ref: np.ndarray, meas: np.ndarray, prefix: 
                 notes.append(f"step {p}: mean measured {got:+.4f} against reference sign "
                              f"{want:+.0f}")
     return rmse, ok, notes
+
+
+def profile_summary(log, wall_s: float) -> dict:
+    """Where the wall time of a run went: simulation, geometry and estimation, planner."""
+    upd = float(sum(x.update_s for x in log))
+    gcf = float(sum(x.gcf_s for x in log))
+    solve = float(sum(x.solve_s for x in log))
+    return {
+        "wall_s": round(wall_s, 3),
+        "simulation_s": round(max(wall_s - upd, 0.0), 3),
+        "controller_s": round(upd, 3),
+        "geometry_and_estimation_s": round(gcf, 3),
+        "planner_s": round(solve, 3),
+        "controller_other_s": round(max(upd - gcf - solve, 0.0), 3),
+        "updates": len(log),
+    }
+
+
+def format_profile(p: dict) -> str:
+    """A few lines for ``hom run --profile``."""
+    wall = p["wall_s"] or 1e-9
+    rows = [("simulation (plant + contact)", p["simulation_s"]),
+            ("geometry queries + estimation", p["geometry_and_estimation_s"]),
+            ("planner (eq. 2)", p["planner_s"]),
+            ("controller, rest (Jacobians, dynamics)", p["controller_other_s"])]
+    lines = [f"  {name:<40} {sec:8.2f} s  {100 * sec / wall:5.1f} %" for name, sec in rows]
+    return "\n".join([f"profile ({p['updates']} controller updates, {wall:.2f} s wall):", *lines])

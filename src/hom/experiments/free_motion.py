@@ -15,7 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from hom.commands import Command, FingerCommand, Phase, Timeline
-from hom.experiments.common import Result, doublet_phases, plot_tracking, step_tracking
+from hom.experiments.common import (
+    Result,
+    doublet_phases,
+    plot_tracking,
+    profile_summary,
+    step_tracking,
+)
 from hom.hands.config import HandConfig
 from hom.sim.runner import advance, build_run
 
@@ -71,6 +77,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     metrics["controller_update_median_ms"] = float(np.median(upd) * 1e3)
     metrics["planner_solve_median_us"] = float(np.median(sol) * 1e6) if sol.size else None
     metrics["build_s"] = round(build_s, 2)
+    metrics["profile"] = profile_summary(log, wall)
     res = Result(NAME, config.name, success, sim_time, wall, metrics, notes)
     out.mkdir(parents=True, exist_ok=True)
     res.write(out)

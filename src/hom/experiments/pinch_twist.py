@@ -21,6 +21,7 @@ from hom.experiments.common import (
     Result,
     doublet_phases,
     plot_tracking,
+    profile_summary,
     step_tracking,
 )
 from hom.gcf import SEP
@@ -147,6 +148,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     upd = np.array([x.update_s for x in log])
     metrics["controller_update_median_ms"] = float(np.median(upd) * 1e3)
     metrics["build_s"] = round(build_s, 2)
+    metrics["profile"] = profile_summary(log, wall)
     success = bool(completed and metrics["lifted"] and not metrics["dropped"])
     res = Result(NAME, config.name, success, sim_time, wall, metrics, notes)
     res.write(out)
