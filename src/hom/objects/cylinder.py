@@ -15,3 +15,4 @@ class CylinderSpec:
     friction: float = 1.0
     hydroelastic_modulus: float = 5.0e6
     resolution_hint: float = 0.004
+    compliant: bool = True  # compliant hydroelastic; False: rigid (against compliant fingers)

@@ -231,7 +231,8 @@ def build_scene(
         plant.RegisterCollisionGeometry(
             cyl, RigidTransform(), cyl_shape, "cylinder",
             _hydro_props(cylinder.hydroelastic_modulus, cylinder.friction, settings.dissipation,
-                         settings.relaxation_time, resolution=cylinder.resolution_hint))
+                         settings.relaxation_time, resolution=cylinder.resolution_hint,
+                         rigid=not cylinder.compliant))
         plant.RegisterVisualGeometry(cyl, RigidTransform(), cyl_shape, "cylinder",
                                      np.array([0.2, 0.5, 0.9, 1.0]))
         _make_hand_compliant(plant, scene_graph, hand, settings)
