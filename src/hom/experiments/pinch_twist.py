@@ -27,6 +27,7 @@ from hom.experiments.common import (
 from hom.gcf import SEP
 from hom.hands.config import HandConfig
 from hom.sim.runner import advance, build_run, palm_start_pose
+from hom.sim.snapshots import phase_frames, render_strip
 
 NAME = "pinch-twist"
 PAIR = (1, 2)
@@ -134,6 +135,9 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     t_end = tl.total_duration
     wall = advance(r, t_end, progress=progress, label=f"{NAME} {config.name}")
     log = r.controller.log
+    out.mkdir(parents=True, exist_ok=True)
+    render_strip(r, phase_frames(log, ["settle", "grip", "hold", "twist_wx-1", "twist_wz+0",
+                                       "twist_vz+0"]), out / f"{NAME}-snapshots.png")
     r.close()
     cyl = r.sim.cylinder
     phase = np.array([x.phase for x in log])

@@ -66,6 +66,10 @@ class ContactSettings:
     hand_modulus: float = 1.0e6
     table_friction: float = 0.8
     hand_friction: float = 1.0
+    # Tessellation of compliant primitives (capsules, spheres) on the hand; meshes use their
+    # hulls as they are. A coarse hint shrinks a capsule's contact mesh well inside the shape
+    # that signed distance sees.
+    hand_resolution_hint: float = 0.003
     dissipation: float = 5.0
     relaxation_time: float = 0.01
 
@@ -254,7 +258,7 @@ def _make_hand_compliant(plant, scene_graph, hand, settings: ContactSettings) ->
     shape that touches the object.
     """
     props = _hydro_props(settings.hand_modulus, settings.hand_friction, settings.dissipation,
-                         settings.relaxation_time)
+                         settings.relaxation_time, resolution=settings.hand_resolution_hint)
     from pydrake.geometry import RoleAssign
 
     for bi in plant.GetBodyIndices(hand):

@@ -23,10 +23,18 @@ def render_strip(run, frames: list[tuple[str, np.ndarray]], out: Path, width: in
     sim = run.sim
     builder = DiagramBuilder()
     info = build_scene(builder, sim.config, sim.T_W_palm0, sim.cylinder)
-    target = np.array([0.0, 0.0, 0.07])
-    eye = target + np.array([0.25, -0.22, 0.12])
+    # Frame the object where it is over the run (the hand holds it): the mean of its
+    # positions in the frames, seen from the front right and a little above.
+    probe = info.plant.CreateDefaultContext()
+    centres = []
+    for _, q in frames:
+        info.plant.SetPositions(probe, q)
+        centres.append(info.plant.EvalBodyPoseInWorld(probe, info.object_body).translation())
+    target = np.mean(centres, axis=0) + np.array([0.0, 0.0, 0.03]) if centres else \
+        np.array([0.0, 0.0, 0.07])
+    eye = target + np.array([0.26, -0.22, 0.10])
     cam = add_camera(builder, info.scene_graph, look_at(eye, target), width, height,
-                     fov_y=np.pi / 4.5)
+                     fov_y=np.pi / 4.0)
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     pctx = info.plant.GetMyMutableContextFromRoot(ctx)
