@@ -69,7 +69,7 @@ class ContactSettings:
     # Tessellation of compliant primitives (capsules, spheres) on the hand; meshes use their
     # hulls as they are. A coarse hint shrinks a capsule's contact mesh well inside the shape
     # that signed distance sees.
-    hand_resolution_hint: float = 0.003
+    hand_resolution_hint: float = 0.005
     dissipation: float = 5.0
     relaxation_time: float = 0.01
 
