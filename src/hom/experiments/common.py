@@ -151,3 +151,36 @@ def format_profile(p: dict) -> str:
             ("controller, rest (Jacobians, dynamics)", p["controller_other_s"])]
     lines = [f"  {name:<40} {sec:8.2f} s  {100 * sec / wall:5.1f} %" for name, sec in rows]
     return "\n".join([f"profile ({p['updates']} controller updates, {wall:.2f} s wall):", *lines])
+
+
+@dataclass
+class Executed:
+    """A finished simulation of a timeline: the run, its log and its timings."""
+
+    run: object
+    log: list
+    wall_s: float
+    build_s: float
+    sim_time_s: float
+    t_end: float
+
+
+def execute(name: str, config, tl, out: Path, *, hand_path=None, progress: bool = True,
+            snapshot_phases: tuple[str, ...] = (), **build_kw) -> Executed:
+    """Build the run, simulate the timeline to its end, render its snapshot strip, release it."""
+    import time
+
+    from hom.sim.runner import advance, build_run
+    from hom.sim.snapshots import phase_frames, render_strip
+
+    t0 = time.perf_counter()
+    r = build_run(config, tl, hand_path=hand_path, **build_kw)
+    build_s = time.perf_counter() - t0
+    t_end = tl.total_duration
+    wall = advance(r, t_end, progress=progress, label=f"{name} {config.name}")
+    log = r.controller.log
+    out.mkdir(parents=True, exist_ok=True)
+    if snapshot_phases:
+        render_strip(r, phase_frames(log, list(snapshot_phases)), out / f"{name}-snapshots.png")
+    r.close()
+    return Executed(r, log, wall, build_s, float(r.simulator.get_context().get_time()), t_end)

@@ -9,7 +9,6 @@ never runs into its joint limits or the cylinder; every half counts as one step.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +17,12 @@ from hom.commands import Command, FingerCommand, Phase, Timeline
 from hom.experiments.common import (
     Result,
     doublet_phases,
+    execute,
     plot_tracking,
     profile_summary,
     step_tracking,
 )
 from hom.hands.config import HandConfig
-from hom.sim.runner import advance, build_run
 
 NAME = "free-motion"
 SETTLE_S = 0.3
@@ -58,15 +57,10 @@ def metrics_from_log(log) -> tuple[dict, bool, list[str]]:
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
     """Run experiment 1 on one hand; write result.json, trajectory.npz and the plot."""
     tl = timeline()
-    t0 = time.perf_counter()
-    r = build_run(config, tl, watch_fingers=(FINGER,), hand_path=hand_path)
-    build_s = time.perf_counter() - t0
-    t_end = tl.total_duration
-    wall = advance(r, t_end, progress=progress, label=f"{NAME} {config.name}")
-    log = r.controller.log
-    r.close()
+    ex = execute(NAME, config, tl, out, hand_path=hand_path, progress=progress,
+                 watch_fingers=(FINGER,))
+    log, wall, build_s, t_end, sim_time = ex.log, ex.wall_s, ex.build_s, ex.t_end, ex.sim_time_s
     metrics, signs_ok, notes = metrics_from_log(log)
-    sim_time = float(r.simulator.get_context().get_time())
     completed = sim_time >= t_end - 1e-6
     touched = not metrics["min_clearance_m"] > 0.0
     if touched:

@@ -23,7 +23,6 @@ limits so a hand that cannot reach still ends the run.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,14 +34,13 @@ from hom.experiments.common import (
     ANGULAR_STEP,
     LINEAR_STEP,
     Result,
+    execute,
     plot_tracking,
     step_magnitude,
 )
 from hom.experiments.pinch_twist import PAIR, PINCH_DEPTH, lowest_point_z, pick_phases
 from hom.gcf import SEP, SLIDE
 from hom.hands.config import HandConfig
-from hom.sim.runner import advance, build_run
-from hom.sim.snapshots import phase_frames, render_strip
 
 NAME = "pin-pusher"
 PUSHER = 3
@@ -199,15 +197,9 @@ SNAPSHOT_PHASES = ("hold", "push_1", "return_1", "place_2", "push_2", "return_2"
 
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
     tl = timeline(config)
-    t0 = time.perf_counter()
-    r = build_run(config, tl, hand_path=hand_path, align_object_to_pinch=PAIR)
-    build_s = time.perf_counter() - t0
-    t_end = tl.total_duration
-    wall = advance(r, t_end, progress=progress, label=f"{NAME} {config.name}")
-    log = r.controller.log
-    out.mkdir(parents=True, exist_ok=True)
-    render_strip(r, phase_frames(log, list(SNAPSHOT_PHASES)), out / f"{NAME}-snapshots.png")
-    r.close()
+    ex = execute(NAME, config, tl, out, hand_path=hand_path, progress=progress,
+                 snapshot_phases=SNAPSHOT_PHASES, align_object_to_pinch=PAIR)
+    r, log, wall, build_s = ex.run, ex.log, ex.wall_s, ex.build_s
     metrics, ok, notes = pin_pusher_metrics(log, r.sim.cylinder, r.controller.timeline)
     sim_time = float(r.simulator.get_context().get_time())
     metrics["transitions"] = [(round(t, 3), n) for t, n in r.controller.timeline.transitions]

@@ -10,7 +10,6 @@ contact velocity references zero.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,14 +19,14 @@ from hom.experiments.common import (
     LINEAR_STEP,
     Result,
     doublet_phases,
+    execute,
     plot_tracking,
     profile_summary,
     step_tracking,
 )
 from hom.gcf import SEP
 from hom.hands.config import HandConfig
-from hom.sim.runner import advance, build_run, palm_start_pose
-from hom.sim.snapshots import phase_frames, render_strip
+from hom.sim.runner import palm_start_pose
 
 NAME = "pinch-twist"
 PAIR = (1, 2)
@@ -37,6 +36,7 @@ LIFT_SPEED = LINEAR_STEP
 LIFT_S = 2.0
 HALF_S = 0.5
 REST_S = 0.2
+SNAPSHOT_PHASES = ("settle", "grip", "hold", "twist_wx-1", "twist_wz+0", "twist_vz+0")
 
 
 def pinch_command(v_sep: float = 0.0, force: float = 0.0, object_twist=None,
@@ -129,16 +129,9 @@ def pinch_metrics(log, radius: float, height: float, twist_prefix: str = "twist_
 
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
     tl = timeline(config)
-    t0 = time.perf_counter()
-    r = build_run(config, tl, hand_path=hand_path, align_object_to_pinch=PAIR)
-    build_s = time.perf_counter() - t0
-    t_end = tl.total_duration
-    wall = advance(r, t_end, progress=progress, label=f"{NAME} {config.name}")
-    log = r.controller.log
-    out.mkdir(parents=True, exist_ok=True)
-    render_strip(r, phase_frames(log, ["settle", "grip", "hold", "twist_wx-1", "twist_wz+0",
-                                       "twist_vz+0"]), out / f"{NAME}-snapshots.png")
-    r.close()
+    ex = execute(NAME, config, tl, out, hand_path=hand_path, progress=progress,
+                 snapshot_phases=SNAPSHOT_PHASES, align_object_to_pinch=PAIR)
+    r, log, wall, build_s, t_end = ex.run, ex.log, ex.wall_s, ex.build_s, ex.t_end
     cyl = r.sim.cylinder
     phase = np.array([x.phase for x in log])
     ref = np.array([_object_ref(tl, p) for p in phase])
