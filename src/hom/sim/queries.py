@@ -30,13 +30,11 @@ def witness_pair(query, finger_ids, object_id) -> WitnessPair:
         if best is None or r.distance < best[0].distance:
             best = (r, gid)
     r, gid = best
-    inspector = query.inspector()
     X_WA = query.GetPoseInWorld(r.id_A)
     X_WB = query.GetPoseInWorld(r.id_B)
     p_A = X_WA.multiply(r.p_ACa)
     p_B = X_WB.multiply(r.p_BCb)
     n_BA = np.asarray(r.nhat_BA_W)  # from B toward A
-    del inspector
     if r.id_A == gid:  # A = finger, B = object: finger→object normal is -n_BA
         return WitnessPair(float(r.distance), p_A, p_B, -n_BA)
     return WitnessPair(float(r.distance), p_B, p_A, n_BA)

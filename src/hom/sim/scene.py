@@ -8,8 +8,8 @@
 * Hydroelastic contact (compliant hand links and object, rigid table), SAP at 1 ms.
 * Hand self-collision is filtered: the convex hulls of neighbouring links overlap.
 
-:func:`build_scene` is called twice per run: with a SceneGraph for the simulation, and
-without one for the controller's own model (same state layout, no geometry).
+:func:`build_scene` builds it; the controller uses the same plant with a context of its own
+as its dynamics model.
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ class SceneInfo:
     """Handles into a built scene."""
 
     plant: MultibodyPlant
-    scene_graph: SceneGraph | None
+    scene_graph: SceneGraph
     hand: ModelInstanceIndex
     palm_base: ModelInstanceIndex
     object: ModelInstanceIndex
@@ -190,23 +190,18 @@ def build_scene(
     cylinder: CylinderSpec | None = None,
     settings: ContactSettings | None = None,
     hand_path: list[str] | None = None,
-    with_geometry: bool = True,
 ) -> SceneInfo:
-    """Add hand, palm base, table and cylinder to a plant; return handles.
+    """Add a plant and SceneGraph to ``builder`` with hand, palm base, table and cylinder.
 
-    With ``with_geometry`` the plant is added to ``builder`` with a SceneGraph; otherwise a
-    bare plant (the controller's model) is created and finalized.
+    The plant is finalized; the returned handles index it.
     """
     cylinder = cylinder or CylinderSpec()
     settings = settings or ContactSettings()
     urdf = description_urdf(config, hand_path)
-    if with_geometry:
-        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, settings.time_step)
-    else:
-        plant, scene_graph = MultibodyPlant(settings.time_step), None
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, settings.time_step)
     plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
     plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
-    parser = Parser(plant, scene_graph) if scene_graph is not None else Parser(plant)
+    parser = Parser(plant, scene_graph)
     try:
         (hand,) = parser.AddModels(str(urdf))
     except RuntimeError as e:
@@ -223,30 +218,28 @@ def build_scene(
         "cylinder", obj,
         SpatialInertia.SolidCylinderWithMass(cylinder.mass, cylinder.radius, cylinder.height,
                                              [0.0, 0.0, 1.0]))
-    if scene_graph is not None:
-        table_props = _hydro_props(0.0, settings.table_friction, settings.dissipation,
-                                   settings.relaxation_time, rigid=True)
-        X_table = RigidTransform([0.0, 0.0, TABLE_TOP_Z - 0.025])
-        plant.RegisterCollisionGeometry(plant.world_body(), X_table, Box(0.6, 0.6, 0.05),
-                                        "table", table_props)
-        plant.RegisterVisualGeometry(plant.world_body(), X_table, Box(0.6, 0.6, 0.05),
-                                     "table", np.array([0.55, 0.45, 0.35, 1.0]))
-        cyl_shape = Cylinder(cylinder.radius, cylinder.height)
-        plant.RegisterCollisionGeometry(
-            cyl, RigidTransform(), cyl_shape, "cylinder",
-            _hydro_props(cylinder.hydroelastic_modulus, cylinder.friction, settings.dissipation,
-                         settings.relaxation_time, resolution=cylinder.resolution_hint,
-                         rigid=not cylinder.compliant))
-        plant.RegisterVisualGeometry(cyl, RigidTransform(), cyl_shape, "cylinder",
-                                     np.array([0.2, 0.5, 0.9, 1.0]))
-        _make_hand_compliant(plant, scene_graph, hand, settings)
+    table_props = _hydro_props(0.0, settings.table_friction, settings.dissipation,
+                               settings.relaxation_time, rigid=True)
+    X_table = RigidTransform([0.0, 0.0, TABLE_TOP_Z - 0.025])
+    plant.RegisterCollisionGeometry(plant.world_body(), X_table, Box(0.6, 0.6, 0.05),
+                                    "table", table_props)
+    plant.RegisterVisualGeometry(plant.world_body(), X_table, Box(0.6, 0.6, 0.05),
+                                 "table", np.array([0.55, 0.45, 0.35, 1.0]))
+    cyl_shape = Cylinder(cylinder.radius, cylinder.height)
+    plant.RegisterCollisionGeometry(
+        cyl, RigidTransform(), cyl_shape, "cylinder",
+        _hydro_props(cylinder.hydroelastic_modulus, cylinder.friction, settings.dissipation,
+                     settings.relaxation_time, resolution=cylinder.resolution_hint,
+                     rigid=not cylinder.compliant))
+    plant.RegisterVisualGeometry(cyl, RigidTransform(), cyl_shape, "cylinder",
+                                 np.array([0.2, 0.5, 0.9, 1.0]))
+    _make_hand_compliant(plant, scene_graph, hand, settings)
 
     info = SceneInfo(plant=plant, scene_graph=scene_graph, hand=hand, palm_base=palm_base,
                      object=obj, config=config, cylinder=cylinder, T_W_palm0=T_W_palm0)
     _add_actuators(plant, hand, palm_base, config, settings)
     plant.Finalize()
-    if scene_graph is not None:
-        _filter_hand_self_collision(plant, scene_graph, hand)
+    _filter_hand_self_collision(plant, scene_graph, hand)
     _index(info)
     return info
 
