@@ -16,14 +16,11 @@ depend on the machine and its load (the 1-minute load average is in the JSON).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
-import sys
 import time
 from collections.abc import Callable
 
 import numpy as np
+from _report import emit, machine
 
 from hom.estimation.filter import ComplementaryFilter
 from hom.estimation.geodesic import trace_geodesic, trace_geodesic_face
@@ -171,21 +168,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['name']:<{width}} {r['median_us']:>10.1f} {r['p99_us']:>8.1f}")
     result = {
         "benchmark": "contact estimation (paper eqs. 4-6)",
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "machine": platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "loadavg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        **machine(),
         "count": a.count,
         "results": rows,
     }
-    text = json.dumps(result, indent=2)
-    if a.json:
-        os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
-        with open(a.json, "w") as fh:
-            fh.write(text + "\n")
-    else:
-        sys.stdout.write(text + "\n")
+    emit(result, a.json)
     return 0
 
 

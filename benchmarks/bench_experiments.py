@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _report import emit, machine
 
 from hom.cli import EXPERIMENTS
 from hom.hands.search import builtin_hand_names, load_hand, locate_description
@@ -114,12 +114,8 @@ def main(argv=None) -> int:
                   f"{r['update_p99_us']:.0f}us solve={r['solve_median_us'] or 0:.0f}us "
                   f"gcf={r['gcf_median_us'] or 0:.0f}us polys={r['contact_polygons_median']:.0f}",
                   flush=True)
-    text = json.dumps(rows, indent=2) + "\n"
-    if a.json:
-        a.json.write_text(text)
-        print(f"wrote {a.json}")
-    else:
-        print(text)
+    emit({"benchmark": "experiments, headless", **machine(), "results": rows},
+         str(a.json) if a.json else None)
     return 0
 
 

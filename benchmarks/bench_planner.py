@@ -11,14 +11,11 @@ time goes. Not a test: numbers depend on the machine and its load (reported in t
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
-import sys
 import time
 
 import daqp
 import numpy as np
+from _report import emit, machine
 
 from hom.planner import FingerPlanner, PlannerWeights
 
@@ -121,20 +118,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['fraction_with_active_bounds']:>7.0%}")
     result = {
         "benchmark": "FingerPlanner.solve (paper eq. 2)",
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "machine": platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "loadavg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        **machine(),
         "results": rows,
     }
-    text = json.dumps(result, indent=2)
-    if a.json:
-        os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
-        with open(a.json, "w") as fh:
-            fh.write(text + "\n")
-    else:
-        sys.stdout.write(text + "\n")
+    emit(result, a.json)
     return 0
 
 

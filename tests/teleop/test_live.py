@@ -104,7 +104,7 @@ def test_scripted_driver_moves_finger_as_commanded(session, meshcat):
     # Fingers 1 and 3 were held: no references, joints where they were.
     log = session.run.controller.log
     assert all(1 not in r.v_ref and 3 not in r.v_ref for r in log)
-    idx = np.r_[session.run.model.fingers[0].q_idx, session.run.model.fingers[2].q_idx]
+    idx = np.r_[session.run.sim.fingers[0].q_idx, session.run.sim.fingers[2].q_idx]
     assert np.abs(log[-1].q[idx] - q0[idx]).max() < 0.01
     assert session.errors == []
 

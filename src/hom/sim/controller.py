@@ -112,12 +112,13 @@ class StepLog:
 class HomController(LeafSystem):
     """Relative-contact-velocity control of a hand-object mechanism (paper Methods B-D)."""
 
-    def __init__(self, sim: SceneInfo, model: SceneInfo, timeline: Timeline,
+    def __init__(self, scene: SceneInfo, timeline: Timeline,
                  q_start: np.ndarray, weights: PlannerWeights | None = None,
                  gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = ()):
         super().__init__()
-        self.sim, self.model = sim, model
-        self.plant = model.plant
+        # The scene's plant is also the dynamics model, evaluated in a context of its own.
+        self.scene = scene
+        self.plant = scene.plant
         self.ctx = self.plant.CreateDefaultContext()
         self.timeline = timeline
         self.weights = weights or PlannerWeights.default()
@@ -125,44 +126,42 @@ class HomController(LeafSystem):
         self.watch = tuple(watch_fingers)
         self.log: list[StepLog] = []
         nx = self.plant.num_multibody_states()
-        if nx != sim.plant.num_multibody_states():
-            raise RuntimeError("controller model and simulation plant differ in state size")
         self.nq, self.nv = self.plant.num_positions(), self.plant.num_velocities()
-        self.n_act = sim.plant.num_actuators()
-        self.hand_q = model.hand_q_idx
-        self.hand_v = model.hand_v_idx
-        self.palm_frame = model.palm_body.body_frame()
-        self.obj_body = model.object_body
+        self.n_act = scene.plant.num_actuators()
+        self.hand_q = scene.hand_q_idx
+        self.hand_v = scene.hand_v_idx
+        self.palm_frame = scene.palm_body.body_frame()
+        self.obj_body = scene.object_body
         self.obj_frame = self.obj_body.body_frame()
-        cfg = model.config
-        names = model.hand_joint_names
+        cfg = scene.config
+        names = scene.hand_joint_names
         pos = {n: i for i, n in enumerate(names)}
-        lower = np.array([self.plant.GetJointByName(n, model.hand).position_lower_limits()[0]
+        lower = np.array([self.plant.GetJointByName(n, scene.hand).position_lower_limits()[0]
                           for n in names])
-        upper = np.array([self.plant.GetJointByName(n, model.hand).position_upper_limits()[0]
+        upper = np.array([self.plant.GetJointByName(n, scene.hand).position_upper_limits()[0]
                           for n in names])
         self.lower, self.upper = lower, upper
         healthy_all = np.clip(np.array([cfg.healthy.get(n, 0.0) for n in names]), lower, upper)
-        obj_ids = sim.plant.GetCollisionGeometriesForBody(sim.object_body)
+        obj_ids = scene.plant.GetCollisionGeometriesForBody(scene.object_body)
         self.obj_id = obj_ids[0]
         self.fingers: list[_Finger] = []
-        for k, fi in enumerate(model.fingers, start=1):
+        for k, fi in enumerate(scene.fingers, start=1):
             hp = np.array([pos[j] for j in fi.joint_names])
-            body = self.plant.GetBodyByName(fi.body_name, model.hand)
+            body = self.plant.GetBodyByName(fi.body_name, scene.hand)
             all_ids = []
             for bname in fi.bodies:
-                all_ids.extend(sim.plant.GetCollisionGeometriesForBody(
-                    sim.plant.GetBodyByName(bname, sim.hand)))
+                all_ids.extend(scene.plant.GetCollisionGeometriesForBody(
+                    scene.plant.GetBodyByName(bname, scene.hand)))
             self.fingers.append(_Finger(
                 number=k, name=fi.name, body=body, frame=body.body_frame(), hand_pos=hp,
                 v_idx=fi.v_idx, q_idx=fi.q_idx, axis_B=fi.distal_axis_B,
-                geom_ids=finger_geometries(sim, fi.body_name), all_ids=all_ids,
+                geom_ids=finger_geometries(scene, fi.body_name), all_ids=all_ids,
                 planner=FingerPlanner(fi.lower, fi.upper, cfg.velocity_limit, CONTROL_PERIOD,
                                       self.weights),
                 healthy=healthy_all[hp]))
         self._weights_cache: dict[tuple[str, ...], PlannerWeights] = {}
         self.q_start = np.asarray(q_start, float)
-        self.T_W_palm0 = model.T_W_palm0.GetAsMatrix4()
+        self.T_W_palm0 = scene.T_W_palm0.GetAsMatrix4()
 
         self.state_port = self.DeclareVectorInputPort("plant_state", nx)
         self.query_port = self.DeclareAbstractInputPort(
@@ -344,7 +343,7 @@ class HomController(LeafSystem):
         u_ref = np.zeros_like(theta_ref)
         theta = q[self.hand_q]
 
-        X_WP = plant.EvalBodyPoseInWorld(ctx, self.model.palm_body).GetAsMatrix4()
+        X_WP = plant.EvalBodyPoseInWorld(ctx, self.scene.palm_body).GetAsMatrix4()
         X_WO = plant.EvalBodyPoseInWorld(ctx, self.obj_body).GetAsMatrix4()
         T_PW = inv_T(X_WP)
         T_PB0 = T_PW @ X_WO
@@ -475,9 +474,9 @@ class HomController(LeafSystem):
         tau = np.zeros(self.n_act)
         tau_hand = M[np.ix_(hv, hv)] @ a_des + Cv[hv] - tau_g[hv]
         tau_hand += self._impedance(imp, forces, theta, theta_ref)
-        tau[self.model.hand_actuator_idx] = tau_hand
-        pv = self.model.palm_v_idx
-        tau[self.model.palm_actuator_idx] = Cv[pv] - tau_g[pv]
+        tau[self.scene.hand_actuator_idx] = tau_hand
+        pv = self.scene.palm_v_idx
+        tau[self.scene.palm_actuator_idx] = Cv[pv] - tau_g[pv]
 
         # Palm: integrate the commanded body twist into the desired pose.
         palm_q_old = self._palm_coordinates(self.T_palm_des)

@@ -27,7 +27,6 @@ class Run:
     diagram: object
     simulator: Simulator
     sim: SceneInfo
-    model: SceneInfo
     controller: HomController
     cameras: list
 
@@ -65,9 +64,6 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     X_WP0 = palm_start_pose(config, cylinder)
     builder = DiagramBuilder()
     sim = build_scene(builder, config, X_WP0, cylinder, settings, hand_path)
-    # The controller's model is the plant itself, with a context of its own (kinematics and
-    # dynamics only; no second copy of the hand to build or keep consistent).
-    model = sim
     plant = sim.plant
     q_start_ctx = plant.CreateDefaultContext()
     q_hand = dict(config.healthy)
@@ -81,7 +77,7 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
             plant.SetPositions(q_start_ctx, q)
     plant.SetFreeBodyPose(q_start_ctx, sim.object_body, object_pose_on_table(cylinder))
     q_start = plant.GetPositions(q_start_ctx)
-    ctrl = builder.AddSystem(HomController(sim, model, timeline, q_start, weights, gains,
+    ctrl = builder.AddSystem(HomController(sim, timeline, q_start, weights, gains,
                                            watch_fingers))
     ctrl.set_name("hom_controller")
     if estimate_contact:
@@ -105,7 +101,7 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     if align_object_to_pinch is not None:
         _align_object(sim, ctx, align_object_to_pinch, cylinder)
     simulator.Initialize()
-    return Run(diagram, simulator, sim, model, ctrl, cams)
+    return Run(diagram, simulator, sim, ctrl, cams)
 
 
 def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
