@@ -239,13 +239,14 @@ class HomController(LeafSystem):
             self.plant.world_frame())
         return Jv[:, f.v_idx]
 
-    def _impedance(self, imp, forces, theta, theta_ref) -> np.ndarray:
-        """Joint torques of the impedance controller: force ``F`` at ``C1`` along its normal."""
+    def _impedance(self, imp, forces) -> np.ndarray:
+        """Joint torques of the impedance controller: force ``F`` at ``C1`` along its normal.
+
+        ``imp[k] = (F, g)`` with ``g = J_C1ᵀ n`` (the normal's joint-space direction).
+        """
         tau = np.zeros(len(self.hand_q))
-        for k, (_, p_W, n_W) in imp.items():
-            f = self.fingers[k - 1]
-            Jv = self._jac_point(f, p_W)
-            tau[f.hand_pos] += Jv.T @ (forces[k] * n_W)
+        for k, (_, g) in imp.items():
+            tau[self.fingers[k - 1].hand_pos] += forces[k] * g
         return tau
 
     def _release_normal(self, imp, theta, theta_ref) -> None:
@@ -254,9 +255,8 @@ class HomController(LeafSystem):
         So the inverse-dynamics PD does not fight the impedance force along ``C1``'s normal;
         tangential motion stays position-controlled.
         """
-        for k, (_, p_W, n_W) in imp.items():
+        for k, (_, g) in imp.items():
             f = self.fingers[k - 1]
-            g = self._jac_point(f, p_W).T @ n_W
             gg = g @ g
             if gg < 1e-12:
                 continue
@@ -382,7 +382,7 @@ class HomController(LeafSystem):
         pinch = fingers_in(cmd, "pinch")
         v_sep_shared = shared_separation(cmd, "pinch")
         t_solve = 0.0
-        imp: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        imp: dict[int, tuple[float, np.ndarray]] = {}  # finger -> (force, J_C1^T n)
         rec.n_polygons = sum(p.n_faces for p in patches.values())
         for f in active:
             fc = cmd.finger(f.number)
@@ -452,7 +452,7 @@ class HomController(LeafSystem):
             if fc.force > 0.0 and w.distance < self.gains.impedance_engage_distance:
                 pen = max(0.0, -w.distance)
                 F = self.gains.k_impedance * max(0.0, fc.force - pen)
-                imp[f.number] = (F, p_act_W, n_W)
+                imp[f.number] = (F, self._jac_point(f, p_act_W).T @ n_W)
         for k in self.watch:
             rec.clearance[k] = min_distance(query, self.fingers[k - 1].all_ids, self.obj_id)
         forces = equal_pinch_force({k: v_[0] for k, v_ in imp.items()}, pinch)
@@ -473,7 +473,7 @@ class HomController(LeafSystem):
         a_des = self.gains.kp * (theta_ref - theta) + self.gains.kd * (u_ref - v[hv])
         tau = np.zeros(self.n_act)
         tau_hand = M[np.ix_(hv, hv)] @ a_des + Cv[hv] - tau_g[hv]
-        tau_hand += self._impedance(imp, forces, theta, theta_ref)
+        tau_hand += self._impedance(imp, forces)
         tau[self.scene.hand_actuator_idx] = tau_hand
         pv = self.scene.palm_v_idx
         tau[self.scene.palm_actuator_idx] = Cv[pv] - tau_g[pv]
