@@ -1,4 +1,8 @@
-"""hom.planner: the per-finger bounded least-squares motion planner (paper eq. 2)."""
+"""hom.planner: the per-finger bounded least-squares motion planner (paper eq. 2).
+
+The compiled kernel itself (numba cache location, agreement with DAQP and scipy to 1e-9) is
+tested in test_planner_kernel.py.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 import hom.planner as planner_module
+from hom.errors import HomError
 from hom.gcf import SEP
 from hom.planner import (
     FingerPlanner,
@@ -198,13 +203,14 @@ def test_kkt_on_random_problems(n):
     n_problems = 0
     for kind in KINDS:
         for wname, wt in WEIGHTS.items():
-            for _ in range(15):
+            for _ in range(20):  # 400 problems per n, 1200 in all
                 A, b, v_ref, th, th_h, th_min, th_max, u_max = random_problem(rng, n, kind)
                 P = FingerPlanner(th_min, th_max, u_max, DT, wt)
                 u = P.solve(A, b, v_ref, th, th_h)
-                assert P.last_solver == "daqp" and P.last_status == 1, wname
+                assert P.last_solver == "active_set" and P.last_status == 1, wname
                 H, f, lo, hi = P.qp(A, b, v_ref, th, th_h)
-                n_active += assert_kkt(u, H, f, lo, hi) > 0
+                # exact up to rounding: KKT to 1e-11 of the problem's scale
+                n_active += assert_kkt(u, H, f, lo, hi, tol=1e-11) > 0
                 n_problems += 1
                 # the joint-space consequences of the box
                 assert np.all(th_min - 1e-12 <= th + DT * u) or kind == "outside"
@@ -386,20 +392,130 @@ def test_active_set_handles_fixed_and_infinite_bounds():
                                                      np.where(np.isinf(hi), 1e9, hi)), atol=1e-9)
 
 
-def test_planner_falls_back_when_daqp_fails(monkeypatch):
+def test_iteration_limit_is_reported():
+    """The active set's iteration cap is real: with none allowed beyond the clipped start, a
+    problem whose start clips a variable ends at the limit (-4), often away from the answer;
+    an unclipped start is the answer (1). With the default cap every problem is solved."""
+    rng = np.random.default_rng(9)
+    hit = wrong = 0
+    for _ in range(50):
+        A, b, v_ref, th, th_h, th_min, th_max, u_max = random_problem(rng, 4, "big_refs")
+        H, f, lo, hi = FingerPlanner(th_min, th_max, u_max, DT, PlannerWeights.default()).qp(
+            A, b, v_ref, th, th_h)
+        x0, status0 = solve_box_qp(H, f, lo, hi, max_iter=0)
+        x, status = solve_box_qp(H, f, lo, hi)
+        assert status == 1
+        assert np.all(lo <= x0) and np.all(x0 <= hi)
+        x_unc = np.linalg.solve(H, -f)
+        clipped = np.any((x_unc <= lo) | (x_unc >= hi))
+        assert status0 == (-4 if clipped else 1)
+        if status0 == 1:
+            np.testing.assert_array_equal(x0, x)
+        hit += status0 == -4
+        wrong += not np.allclose(x0, x, atol=1e-6)
+    assert hit > 10 and wrong > 5
+
+
+def _kernel_then(status: int, real_kernel):
+    """A stand-in for the compiled kernel: solves, then reports ``status`` (e.g. the limit)."""
+    def kernel(*args):
+        real_kernel(*args)
+        return status
+    return kernel
+
+
+def test_planner_falls_back_to_daqp(monkeypatch):
     rng = np.random.default_rng(8)
-    A, b, v_ref, th, th_h, th_min, th_max, u_max = random_problem(rng, 4, "near_limits")
+    for _ in range(20):
+        A, b, v_ref, th, th_h, th_min, th_max, u_max = random_problem(rng, 4, "near_limits")
+        P = FingerPlanner(th_min, th_max, u_max, DT, PlannerWeights.default())
+        u_kernel = P.solve(A, b, v_ref, th, th_h)
+        assert (P.last_solver, P.last_status) == ("active_set", 1)
+        P._solve_eq2 = _kernel_then(-4, P._solve_eq2)  # as if the iteration limit was hit
+        u_daqp = P.solve(A, b, v_ref, th, th_h)
+        assert (P.last_solver, P.last_status) == ("daqp", 1)
+        H, f, lo, hi = P.qp(A, b, v_ref, th, th_h)
+        assert_kkt(u_daqp, H, f, lo, hi)
+        np.testing.assert_allclose(u_daqp, u_kernel, atol=1e-9 * (1 + np.abs(u_kernel).max()))
+
+
+def test_planner_when_both_solvers_fail(monkeypatch):
+    rng = np.random.default_rng(8)
+    A, b, v_ref, th, th_h, th_min, th_max, u_max = random_problem(rng, 4, "big_refs")
     P = FingerPlanner(th_min, th_max, u_max, DT, PlannerWeights.default())
-    u_daqp = P.solve(A, b, v_ref, th, th_h)
-    assert (P.last_solver, P.last_status) == ("daqp", 1)
+    P._solve_eq2 = _kernel_then(-4, P._solve_eq2)
 
     def failing_solve(*args, **kwargs):
         return np.full(4, np.nan), np.nan, -2, {}
 
     monkeypatch.setattr(planner_module.daqp, "solve", failing_solve)
-    u_fallback = P.solve(A, b, v_ref, th, th_h)
-    assert (P.last_solver, P.last_status) == ("active_set", 1)
-    np.testing.assert_allclose(u_fallback, u_daqp, atol=1e-9)
+    u = P.solve(A, b, v_ref, th, th_h)
+    # the active set's last iterate, in the box, with its status
+    assert (P.last_solver, P.last_status) == ("active_set", -4)
+    _, _, lo, hi = P.qp(A, b, v_ref, th, th_h)
+    assert np.all(np.isfinite(u)) and np.all(lo <= u) and np.all(u <= hi)
+
+
+# ---------------------------------------------------------------- inputs
+
+
+def test_array_likes_are_converted():
+    """Lists, read-only, non-contiguous, float32 and integer inputs take the slow path and give
+    the solution of the same problem in float64."""
+    rng = np.random.default_rng(11)
+    A, b, v_ref, th, th_h, th_min, th_max, u_max = random_problem(rng, 3, "near_limits")
+    P = FingerPlanner(th_min, th_max, u_max, DT, PlannerWeights.default())
+    u = P.solve(A, b, v_ref, th, th_h)
+    H, f, lo, hi = P.qp(A, b, v_ref, th, th_h)
+    A_F = np.asfortranarray(A)
+    ro = [x.copy() for x in (A, b, v_ref, th, th_h)]
+    for x in ro:
+        x.setflags(write=False)
+    b_strided = np.repeat(b, 2)[::2]
+    for args in ([x.tolist() for x in (A, b, v_ref, th, th_h)], ro,
+                 (A_F, b_strided, v_ref, th, th_h)):
+        np.testing.assert_array_equal(P.solve(*args), u)
+        for got, want in zip(P.qp(*args), (H, f, lo, hi), strict=True):
+            np.testing.assert_array_equal(got, want)
+        assert P.last_solver == "active_set"
+    A32 = A.astype(np.float32)
+    np.testing.assert_array_equal(P.solve(A32, b, v_ref, th, th_h),
+                                  P.solve(A32.astype(float), b, v_ref, th, th_h))
+    # integer input, n = 1 with scalars for theta
+    P1 = FingerPlanner([-1.0], [1.0], 2.0, DT, PlannerWeights.default())
+    a = np.array([[1], [0], [0], [0], [0], [0]])
+    np.testing.assert_array_equal(P1.solve(a, np.zeros(6, int), [1, 0, 0, 0, 0, 0], 0, 0),
+                                  P1.solve(a.astype(float), np.zeros(6), np.eye(6)[0],
+                                           np.zeros(1), np.zeros(1)))
+
+
+def test_wrong_shapes_raise():
+    P = FingerPlanner(-np.ones(3), np.ones(3), 2.0, DT, PlannerWeights.default())
+    good = (np.zeros((6, 3)), np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3))
+    P.solve(*good)
+    for k, bad in ((0, np.zeros((6, 4))), (0, np.zeros((3, 6))), (1, np.zeros(5)),
+                   (2, np.zeros(7)), (3, np.zeros(2)), (4, np.zeros(4)), (0, np.zeros(18))):
+        args = list(good)
+        args[k] = bad
+        with pytest.raises(HomError, match="A must be"):
+            P.solve(*args)
+        with pytest.raises(HomError, match="A must be"):
+            P.qp(*args)
+    with pytest.raises(HomError, match="solve_box_qp"):
+        solve_box_qp(np.eye(2), np.zeros(3), np.zeros(3), np.ones(3))
+
+
+def test_reassigned_weights_take_effect():
+    rng = np.random.default_rng(12)
+    A, b, v_ref, th, th_h, th_min, th_max, u_max = random_problem(rng, 4, "interior")
+    P = FingerPlanner(th_min, th_max, u_max, DT, PlannerWeights.default())
+    u0 = P.solve(A, b, v_ref, th, th_h)
+    P.weights = WEIGHTS["strong_healthy"]
+    u1 = P.solve(A, b, v_ref, th, th_h)
+    u_ref = FingerPlanner(th_min, th_max, u_max, DT, WEIGHTS["strong_healthy"]).solve(
+        A, b, v_ref, th, th_h)
+    np.testing.assert_array_equal(u1, u_ref)
+    assert not np.allclose(u0, u1)
 
 
 # ---------------------------------------------------------------- anti-windup

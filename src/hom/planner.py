@@ -10,18 +10,22 @@ contact twist predicted for joint velocities ``u`` is affine, ``v(u) = A u + b``
 
 The two constraints are one box ``lo <= u <= hi``, so eq. 2 is the strictly convex QP
 ``min 1/2 u^T H u + f^T u`` with ``H = A^T W A + (w_damp + w_healthy) I`` and
-``f = -(A^T W (v_ref - b) + w_healthy k_p (theta_healthy - theta))``, solved exactly by DAQP;
-a small numpy primal active-set method (:func:`solve_box_qp`) takes over if DAQP fails.
+``f = -(A^T W (v_ref - b) + w_healthy k_p (theta_healthy - theta))``, solved exactly by a
+compiled primal active-set method (:mod:`hom.planner_kernel`, numba): building and solving the
+QP is one compiled call of ~2-3 us. DAQP takes over if the active set fails (iteration limit).
+The kernels are compiled (or loaded from the user cache) when the first planner is made.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from types import ModuleType
 
 import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hom.errors import HomError
 from hom.gcf import COMPONENT_NAMES, ROLL, SEP, SLIDE, SPIN
 
 __all__ = [
@@ -35,14 +39,22 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-# The clip ufunc itself: np.clip's Python wrapper costs ~3 us more per call at these sizes.
-try:
-    from numpy._core.umath import clip as _clip
-except ImportError:  # numpy < 2
-    _clip = np.clip
-
-#: DAQP's exit flag for an optimal solution; :attr:`FingerPlanner.last_status` uses DAQP's codes.
+#: The exit flag of an optimal solution; :attr:`FingerPlanner.last_status` uses DAQP's codes.
 STATUS_OPTIMAL = 1
+_STATUS_BAD_SHAPE = -100  # hom.planner_kernel.STATUS_BAD_SHAPE
+
+_kernel_module: ModuleType | None = None
+
+
+def _kernels() -> ModuleType:
+    """:mod:`hom.planner_kernel`, imported on first use (numba's import and the kernels' load
+    from the cache take ~1 s; compiling them on a machine's first use ~8 s)."""
+    global _kernel_module
+    if _kernel_module is None:
+        from hom import planner_kernel
+
+        _kernel_module = planner_kernel
+    return _kernel_module
 
 # Groups of components of V^b_L0L1 that PlannerWeights.with_zero accepts.
 _GROUPS: dict[str, tuple[int, ...]] = {
@@ -141,83 +153,38 @@ def solve_box_qp(
 ) -> tuple[Array, int]:
     """Exact solution of ``min 1/2 x^T H x + f^T x  s.t.  lo <= x <= hi`` (primal active set).
 
-    Nocedal & Wright, Algorithm 16.3, specialized to simple bounds: start from the clipped
-    unconstrained minimizer, solve the equality-constrained problem on the free variables,
-    step until a bound blocks (add it), and at a stationary point release the bound with the
-    most negative multiplier. Bounds with ``lo == hi`` stay fixed. ``H`` must be symmetric
-    positive definite; a singular free block is regularized by 1e-12 of its scale.
+    Nocedal & Wright, Algorithm 16.3, specialized to simple bounds (compiled, see
+    :func:`hom.planner_kernel._box_qp`): start from the clipped unconstrained minimizer, solve
+    the equality-constrained problem on the free variables by Cholesky, step until a bound
+    blocks (add it), and at a stationary point release the bound with the most negative
+    multiplier (below ``-tol * (max|H_ii| max|x| + max|f|)``). Bounds with ``lo >= hi`` stay
+    fixed at ``lo``; infinite bounds are allowed. ``H`` must be symmetric positive
+    (semi)definite; a singular free block is regularized by 1e-12 of its scale.
 
-    Returns ``(x, status)``, status 1 (optimal) or -4 (iteration limit), DAQP's codes.
+    Returns ``(x, status)``, status 1 (optimal), -4 (iteration limit, default ``20 n + 20``)
+    or -5 (H not positive semidefinite or not finite), DAQP's codes.
     """
-    H = np.asarray(H, dtype=float)
-    f = np.asarray(f, dtype=float)
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
+    H = np.array(H, dtype=np.float64, order="C", ndmin=2)
+    f, lo, hi = (np.array(a, dtype=np.float64).reshape(-1) for a in (f, lo, hi))
     n = f.shape[0]
+    if H.shape != (n, n) or lo.shape != (n,) or hi.shape != (n,):
+        raise HomError(f"solve_box_qp: H must be (n, n) and f, lo, hi (n,); got H {H.shape}, "
+                       f"f {f.shape}, lo {lo.shape}, hi {hi.shape}")
     if n == 0:
         return np.zeros(0), STATUS_OPTIMAL
     if max_iter is None:
         max_iter = 20 * n + 20
-    fixed = lo >= hi
-    scale = max(1.0, float(np.max(np.abs(np.diag(H)))))
-
-    def _solve(M: Array, rhs: Array) -> Array:
-        try:
-            return np.linalg.solve(M, rhs)
-        except np.linalg.LinAlgError:
-            return np.linalg.solve(M + 1e-12 * scale * np.eye(M.shape[0]), rhs)
-
-    x = np.clip(_solve(H, -f), lo, hi)
-    x[fixed] = lo[fixed]
-    at_lo = fixed | (x <= lo)
-    at_hi = ~at_lo & (x >= hi)
-    for _ in range(max_iter):
-        free = ~(at_lo | at_hi)
-        x_eqp = x.copy()
-        if free.any():
-            bound = ~free
-            rhs = -f[free] - H[np.ix_(free, bound)] @ x[bound]
-            x_eqp[free] = _solve(H[np.ix_(free, free)], rhs)
-        p = x_eqp - x
-        if np.max(np.abs(p), initial=0.0) <= tol * max(1.0, float(np.max(np.abs(x), initial=0))):
-            g = H @ x + f
-            # Multipliers of active bounds: lam = g at a lower bound, -g at an upper bound.
-            lam = np.where(at_lo, g, np.where(at_hi, -g, np.inf))
-            lam[fixed] = np.inf
-            j = int(np.argmin(lam))
-            if not lam[j] < -tol * scale * max(1.0, float(np.max(np.abs(x), initial=0))):
-                return x, STATUS_OPTIMAL
-            at_lo[j] = False
-            at_hi[j] = False
-            continue
-        alpha = 1.0
-        block = -1
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(p < 0.0, (lo - x) / p, np.where(p > 0.0, (hi - x) / p, np.inf))
-        ratio[~free] = np.inf
-        k = int(np.argmin(ratio))
-        if ratio[k] < 1.0:
-            alpha = max(float(ratio[k]), 0.0)
-            block = k
-        x = x + alpha * p
-        if block >= 0:
-            if p[block] < 0.0:
-                x[block] = lo[block]
-                at_lo[block] = True
-            else:
-                x[block] = hi[block]
-                at_hi[block] = True
-        else:
-            x = x_eqp
-    return np.clip(x, lo, hi), -4
+    x, status = _kernels().box_qp(H, f, lo, hi, int(max_iter), float(tol))
+    return x, int(status)
 
 
 class FingerPlanner:
     """One finger's eq. 2 planner, with its joint limits, velocity limits and time step.
 
     Attributes:
-        last_status: DAQP's exit flag of the last solve (1 = optimal), or the fallback's.
-        last_solver: "daqp" or "active_set" (the numpy fallback), for the last solve.
+        last_status: exit flag of the last solve (1 = optimal), DAQP's codes.
+        last_solver: "active_set" (the compiled kernel) or "daqp" (its fallback), for the
+            last solve.
     """
 
     def __init__(
@@ -240,55 +207,49 @@ class FingerPlanner:
             raise ValueError("FingerPlanner: u_max must be >= 0 and dt > 0")
         self.last_status: int = 0
         self.last_solver: str = ""
-        # Preallocated buffers and views. numpy's per-call overhead (~0.8 us per same-shape
-        # ufunc, ~2 us when broadcasting, ~1.3 us for a dot) dominates at these sizes, so the
-        # QP is built from as few same-shape array ops as possible:
-        #   G  = [[A, b - v_ref], [alpha I, theta - theta_h]]          (6 + n, n + 1)
-        #   WG = [[W A], [beta I]],  alpha beta = c = w_damp + w_healthy, beta = w_healthy k_p
-        #   G^T WG = [[H], [f^T]]  -- H and f of eq. 2 from one dot product, since
-        #   H = A^T W A + alpha beta I and f = A^T W (b - v_ref) + w_healthy k_p (theta - theta_h).
-        n = self.n
-        self._A_empty = np.zeros((0, n))  # DAQP: no general constraints, n simple bounds
-        self._sense = np.zeros(n, dtype=np.int32)
-        self._G = np.zeros((6 + n, n + 1))
-        self._G_A = self._G[:6, :n]
-        self._G_r = self._G[:6, n]
-        self._G_h = self._G[6:, n]
-        self._GT = self._G.T
-        self._WG = np.zeros((6 + n, n))
-        self._WG_A = self._WG[:6]
-        self._M = np.zeros((n + 1, n))
-        self._H = self._M[:n]
-        self._f = self._M[n]
-        # Box: rows [lo; hi] = clip(([theta_min; theta_max] - theta) / dt, -u_max, u_max).
-        self._box = np.zeros((2, n))
-        self._lo = self._box[0]
-        self._hi = self._box[1]
-        self._theta2 = np.zeros((2, n))
-        self._lim2 = np.stack((self.theta_min, self.theta_max))
-        self._inv_dt2 = np.full((2, n), 1.0 / self.dt)
-        self._u_max2 = np.stack((self.u_max, self.u_max))
-        self._neg_u_max2 = -self._u_max2
-        self._cached_weights: PlannerWeights | None = None
-        self._W6 = np.zeros((6, n))
-        self._use_healthy = False
+        kernels = _kernels()
+        self._solve_eq2 = kernels.solve_eq2
+        self._build_qp = kernels.build_qp
+        # The kernels' constants per weights object: the construction's, and the last other.
+        self._own_weights = weights
+        self._own_data = self._make_data(weights)
+        self._other_weights: PlannerWeights | None = None
+        self._other_data = self._own_data
 
-    def _weights_data(self, wt: PlannerWeights) -> None:
-        """Cache the per-weights data (keyed on the weights object: create weights once)."""
-        if wt is self._cached_weights:
-            return
+    def _make_data(self, wt: PlannerWeights) -> Array:
+        return _kernels().planner_data(wt.w, wt.damp, wt.healthy, wt.kp_healthy, self.dt,
+                                       self.theta_min, self.theta_max, self.u_max)
+
+    def _data(self, weights: PlannerWeights | None) -> Array:
+        """The kernels' constants for these weights (cached per object: create weights once)."""
+        wt = self.weights if weights is None else weights
+        if wt is self._own_weights:
+            return self._own_data
+        if wt is not self._other_weights:
+            self._other_data = self._make_data(wt)
+            self._other_weights = wt
+        return self._other_data
+
+    def _arrays(
+        self, A: ArrayLike, b: ArrayLike, v_ref: ArrayLike, theta: ArrayLike,
+        theta_healthy: ArrayLike
+    ) -> tuple[Array, Array, Array, Array, Array]:
+        """The arguments as new C-contiguous float64 arrays, shapes checked (the slow path:
+        the kernels take such arrays directly and raise TypeError on anything else)."""
+        A = np.array(A, dtype=np.float64, order="C")
+        vecs = [np.array(x, dtype=np.float64).reshape(-1)
+                for x in (b, v_ref, theta, theta_healthy)]
+        self._check_shapes(A, *vecs)
+        return (A, *vecs)  # type: ignore[return-value]
+
+    def _check_shapes(self, A: Array, b: Array, v_ref: Array, theta: Array,
+                      theta_healthy: Array) -> None:
         n = self.n
-        c = wt.damp + wt.healthy
-        beta = wt.healthy * wt.kp_healthy
-        self._use_healthy = beta != 0.0
-        if not self._use_healthy:
-            beta = c
-            self._G_h[:] = 0.0
-        alpha = c / beta if beta != 0.0 else 0.0
-        self._W6 = np.repeat(wt.w[:, None], n, axis=1)
-        self._G[6:, :n] = alpha * np.eye(n)
-        self._WG[6:] = beta * np.eye(n)
-        self._cached_weights = wt
+        got = (np.shape(A), np.shape(b), np.shape(v_ref), np.shape(theta),
+               np.shape(theta_healthy))
+        if got != ((6, n), (6,), (6,), (n,), (n,)):
+            raise HomError(f"FingerPlanner (n = {n} joints): A must be (6, {n}), b and v_ref "
+                           f"(6,), theta and theta_healthy ({n},); got shapes {got}")
 
     def _build(
         self,
@@ -298,22 +259,17 @@ class FingerPlanner:
         theta: ArrayLike,
         theta_healthy: ArrayLike,
         weights: PlannerWeights | None,
-    ) -> None:
-        """Eq. 2's QP into the internal buffers ``_H``, ``_f``, ``_lo``, ``_hi``."""
-        self._weights_data(self.weights if weights is None else weights)
-        self._G_A[...] = A
-        np.subtract(b, v_ref, out=self._G_r)
-        if self._use_healthy:
-            np.subtract(theta, theta_healthy, out=self._G_h)
-        np.multiply(self._G_A, self._W6, out=self._WG_A)
-        np.dot(self._GT, self._WG, out=self._M)
-        # box_bounds, branch-free: clipping both position bounds to [-u_max, u_max] is the same
-        # box, and gives lo = hi = +/-u_max where a joint is too far outside its limits.
-        box = self._box
-        self._theta2[...] = theta
-        np.subtract(self._lim2, self._theta2, out=box)
-        np.multiply(box, self._inv_dt2, out=box)
-        _clip(box, self._neg_u_max2, self._u_max2, out=box)
+    ) -> tuple[Array, Array, Array, Array]:
+        """Eq. 2's ``(H, f, lo, hi)``, new arrays, by the compiled builder."""
+        data = self._data(weights)
+        try:
+            H, f, lo, hi, ok = self._build_qp(A, b, v_ref, theta, theta_healthy, data)
+        except TypeError:
+            H, f, lo, hi, ok = self._build_qp(*self._arrays(A, b, v_ref, theta, theta_healthy),
+                                              data)
+        if not ok:
+            self._check_shapes(A, b, v_ref, theta, theta_healthy)  # type: ignore[arg-type]
+        return H, f, lo, hi
 
     def qp(
         self,
@@ -324,14 +280,13 @@ class FingerPlanner:
         theta_healthy: ArrayLike,
         weights: PlannerWeights | None = None,
     ) -> tuple[Array, Array, Array, Array]:
-        """``(H, f, lo, hi)`` of eq. 2 as ``min 1/2 u^T H u + f^T u, lo <= u <= hi`` (copies).
+        """``(H, f, lo, hi)`` of eq. 2 as ``min 1/2 u^T H u + f^T u, lo <= u <= hi`` (new arrays).
 
         ``H = A^T W A + (w_damp + w_healthy) I``,
         ``f = A^T W (b - v_ref) - w_healthy k_p (theta_healthy - theta)``, the box of
         :func:`box_bounds`.
         """
-        self._build(A, b, v_ref, theta, theta_healthy, weights)
-        return self._H.copy(), self._f.copy(), self._lo.copy(), self._hi.copy()
+        return self._build(A, b, v_ref, theta, theta_healthy, weights)
 
     def solve(
         self,
@@ -351,22 +306,44 @@ class FingerPlanner:
             theta: (n,) current joint positions; theta_healthy: (n,) the healthy pose.
             weights: overrides the planner's weights for this call. The planner caches data
                 per weights object: create weights once and reuse them (a new object per call
-                costs ~20 us).
+                costs ~10 us).
+        C-contiguous writable float64 arrays go straight to the compiled kernel (~3 us); other
+        array-likes are converted first (~5 us more). Wrong shapes raise HomError.
         Returns a new array; ``last_status`` and ``last_solver`` tell how it was found.
         """
-        self._build(A, b, v_ref, theta, theta_healthy, weights)
-        lo, hi = self._lo, self._hi
-        x, _, exitflag, _ = daqp.solve(self._H, self._f, self._A_empty, hi, lo, self._sense)
+        # (the common case inline: this runs per finger every control period)
+        wt = self.weights if weights is None else weights
+        data = self._own_data if wt is self._own_weights else self._data(wt)
+        u = np.empty(self.n)
+        try:
+            status = self._solve_eq2(A, b, v_ref, theta, theta_healthy, data, u)
+        except TypeError:
+            A, b, v_ref, theta, theta_healthy = self._arrays(A, b, v_ref, theta, theta_healthy)
+            status = self._solve_eq2(A, b, v_ref, theta, theta_healthy, data, u)
+        if status == STATUS_OPTIMAL:
+            self.last_status = STATUS_OPTIMAL
+            self.last_solver = "active_set"
+            return u
+        if status == _STATUS_BAD_SHAPE:
+            self._check_shapes(A, b, v_ref, theta, theta_healthy)  # type: ignore[arg-type]
+        return self._fallback(u, status, A, b, v_ref, theta, theta_healthy, weights)
+
+    def _fallback(
+        self, u: Array, status: int, A: ArrayLike, b: ArrayLike, v_ref: ArrayLike,
+        theta: ArrayLike, theta_healthy: ArrayLike, weights: PlannerWeights | None
+    ) -> Array:
+        """DAQP on the same QP, when the active set did not finish (iteration limit)."""
+        H, f, lo, hi = self._build(A, b, v_ref, theta, theta_healthy, weights)
+        x, _, exitflag, _ = daqp.solve(H, f, np.zeros((0, self.n)), hi, lo,
+                                       np.zeros(self.n, dtype=np.int32))
         if exitflag >= STATUS_OPTIMAL:
-            self.last_status = exitflag
+            self.last_status = int(exitflag)
             self.last_solver = "daqp"
             # DAQP meets inactive bounds to its primal tolerance (1e-6); make them exact.
-            _clip(x, lo, hi, out=x)
-            return x
-        x, status = solve_box_qp(self._H, self._f, lo, hi)
-        self.last_status = status
+            return np.clip(x, lo, hi)
+        self.last_status = int(status)
         self.last_solver = "active_set"
-        return x
+        return np.clip(u, lo, hi)
 
 
 def clamp_separation(v_ref: ArrayLike, signed_distance: float, threshold: float) -> Array:
