@@ -21,7 +21,7 @@ took (from ``Timeline.transitions``).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -32,29 +32,35 @@ from hom.objects.cylinder import CylinderSpec
 
 FORMAT = "hom-timeline"
 VERSION = 1
-OBJECTS = ("cylinder",)
+OBJECTS = ("cylinder", "screwdriver")
 
 
-def object_spec(name: str | dict | None) -> CylinderSpec:
-    """The object a recording (or ``--object``) names; only the paper's cylinder exists."""
+def _object_class(kind: str):
+    if kind == "cylinder":
+        return CylinderSpec
+    if kind == "screwdriver":
+        from hom.objects.screwdriver import ScrewdriverSpec
+
+        return ScrewdriverSpec
+    raise HomError(f"unknown object {kind!r}; known: {', '.join(OBJECTS)}")
+
+
+def object_spec(name: str | dict | None):
+    """The object a recording (or ``--object``) names: a name, or a dict of its parameters."""
     if name is None:
         return CylinderSpec()
     if isinstance(name, dict):
         d = dict(name)
-        kind = d.pop("name", "cylinder")
-        if kind not in OBJECTS:
-            raise HomError(f"unknown object {kind!r}; known: {', '.join(OBJECTS)}")
+        cls = _object_class(str(d.pop("name", "cylinder")))
         try:
-            return CylinderSpec(**d)
+            return cls(**d)
         except TypeError as e:
             raise HomError(f"bad object description {name!r}: {e}") from None
-    if name not in OBJECTS:
-        raise HomError(f"unknown object {name!r}; known: {', '.join(OBJECTS)}")
-    return CylinderSpec()
+    return _object_class(str(name))()
 
 
-def object_dict(spec: CylinderSpec) -> dict:
-    return {"name": "cylinder", **asdict(spec)}
+def object_dict(spec) -> dict:
+    return spec.to_dict()
 
 
 @dataclass

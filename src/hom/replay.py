@@ -81,7 +81,7 @@ def run_recording(rec: Recording, out: Path, hand_path=None, progress: bool = Tr
     config = load_hand(rec.hand)
     tl = rec.timeline()
     t_end = tl.total_duration
-    r = build_run(config, tl, cylinder=object_spec(rec.object), hand_path=hand_path,
+    r = build_run(config, tl, obj=object_spec(rec.object), hand_path=hand_path,
                   watch_fingers=rec.watch_fingers,
                   align_object_to_pinch=rec.align_object_to_pinch)
     notes: list[str] = []

@@ -83,9 +83,9 @@ def timeline(config: HandConfig, half: float | None = None, rest: float | None =
 
 def lowest_point_z(X_WO: np.ndarray, radius: float, height: float) -> float:
     """The lowest point of a cylinder (frame at its centre, z along its axis)."""
-    a = X_WO[:3, 2]
-    horiz = np.sqrt(max(0.0, 1.0 - a[2] ** 2))
-    return float(X_WO[2, 3] - 0.5 * height * abs(a[2]) - radius * horiz)
+    from hom.objects.cylinder import CylinderSpec
+
+    return CylinderSpec(radius=radius, height=height).lowest_point_z(X_WO)
 
 
 def pinch_metrics(log, radius: float, height: float, twist_prefix: str = "twist_",

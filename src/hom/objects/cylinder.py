@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True)
 class CylinderSpec:
-    """A solid cylinder; its body frame is at its centre with z along its axis."""
+    """A solid cylinder; its body frame is at its centre with z along its axis.
+
+    Like every object (:mod:`hom.objects`), it knows its inertia, how to register its
+    geometry on a plant, and its rest pose on the table.
+    """
 
     radius: float = 0.015
     height: float = 0.10
@@ -16,3 +22,47 @@ class CylinderSpec:
     hydroelastic_modulus: float = 5.0e6
     resolution_hint: float = 0.004
     compliant: bool = True  # compliant hydroelastic; False: rigid (against compliant fingers)
+
+    name = "cylinder"
+
+    def spatial_inertia(self):
+        from pydrake.multibody.tree import SpatialInertia
+
+        return SpatialInertia.SolidCylinderWithMass(self.mass, self.radius, self.height,
+                                                    [0.0, 0.0, 1.0])
+
+    def register(self, plant, body, *, dissipation: float, relaxation_time: float) -> list:
+        """One hydroelastic cylinder (compliant by default) and its visual; the collision ids."""
+        from pydrake.geometry import Cylinder
+        from pydrake.math import RigidTransform
+
+        from hom.sim.materials import hydro_props
+
+        shape = Cylinder(self.radius, self.height)
+        gid = plant.RegisterCollisionGeometry(
+            body, RigidTransform(), shape, "cylinder",
+            hydro_props(self.hydroelastic_modulus, self.friction, dissipation, relaxation_time,
+                        resolution=self.resolution_hint, rigid=not self.compliant))
+        plant.RegisterVisualGeometry(body, RigidTransform(), shape, "cylinder",
+                                     np.array([0.2, 0.5, 0.9, 1.0]))
+        return [gid]
+
+    def rest_pose(self, table_z: float = 0.0):
+        """Standing upright on the table at the world origin."""
+        from pydrake.math import RigidTransform
+
+        return RigidTransform([0.0, 0.0, table_z + self.height / 2])
+
+    def lowest_point_z(self, X_WO: np.ndarray) -> float:
+        """The lowest world height of the cylinder at pose ``X_WO`` (its rim)."""
+        z = X_WO[:3, 2]
+        c = X_WO[2, 3]
+        return float(c - abs(z[2]) * self.height / 2 - np.sqrt(max(1 - z[2] ** 2, 0.0))
+                     * self.radius)
+
+    def surface(self):
+        """No surface of its own: the estimator remeshes the registered Drake cylinder."""
+        return None
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, **asdict(self)}

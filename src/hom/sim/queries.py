@@ -22,13 +22,22 @@ class WitnessPair:
     n_W: np.ndarray
 
 
-def witness_pair(query, finger_ids, object_id) -> WitnessPair:
-    """Signed distance and witness points between a finger body's geometries and the object."""
+def _as_ids(object_ids) -> tuple:
+    """One geometry id or several (an object made of convex parts) as a tuple."""
+    return tuple(object_ids) if isinstance(object_ids, list | tuple | set | frozenset) \
+        else (object_ids,)
+
+
+def witness_pair(query, finger_ids, object_ids) -> WitnessPair:
+    """Signed distance and witness points between a finger body's geometries and the object
+    (one geometry, or the closest of its convex parts)."""
     best = None
+    obj = _as_ids(object_ids)
     for gid in finger_ids:
-        r = query.ComputeSignedDistancePairClosestPoints(gid, object_id)
-        if best is None or r.distance < best[0].distance:
-            best = (r, gid)
+        for oid in obj:
+            r = query.ComputeSignedDistancePairClosestPoints(gid, oid)
+            if best is None or r.distance < best[0].distance:
+                best = (r, gid)
     r, gid = best
     X_WA = query.GetPoseInWorld(r.id_A)
     X_WB = query.GetPoseInWorld(r.id_B)
@@ -40,9 +49,10 @@ def witness_pair(query, finger_ids, object_id) -> WitnessPair:
     return WitnessPair(float(r.distance), p_B, p_A, n_BA)
 
 
-def min_distance(query, ids, object_id) -> float:
-    """The smallest signed distance between any of ``ids`` and the object."""
-    return min(query.ComputeSignedDistancePairClosestPoints(g, object_id).distance for g in ids)
+def min_distance(query, ids, object_ids) -> float:
+    """The smallest signed distance between any of ``ids`` and the object (any part)."""
+    return min(query.ComputeSignedDistancePairClosestPoints(g, o).distance for g in ids
+               for o in _as_ids(object_ids))
 
 
 @dataclass
@@ -97,7 +107,7 @@ def plant_contact_surfaces(contact_results) -> list:
             for i in range(contact_results.num_hydroelastic_contacts())]
 
 
-def finger_contact_patches(surfaces, finger_ids: dict[int, set], object_id) -> dict:
+def finger_contact_patches(surfaces, finger_ids: dict[int, set], object_ids) -> dict:
     """Per finger number, the merged contact patch with the object (fingers without contact absent).
 
     ``surfaces`` are the scene's hydroelastic contact surfaces (from the plant's contact
@@ -105,12 +115,13 @@ def finger_contact_patches(surfaces, finger_ids: dict[int, set], object_id) -> d
     contact merges them, weighted by their pressure integrals.
     """
     owner = {gid: k for k, ids in finger_ids.items() for gid in ids}
+    obj = set(_as_ids(object_ids))
     merged: dict[int, list[ContactPatch]] = {}
     for s in surfaces:
         m, n = s.id_M(), s.id_N()
-        if m == object_id and n in owner:
+        if m in obj and n in owner:
             k, finger_is_m = owner[n], False
-        elif n == object_id and m in owner:
+        elif n in obj and m in owner:
             k, finger_is_m = owner[m], True
         else:
             continue

@@ -19,21 +19,15 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import (
-    AddCompliantHydroelasticProperties,
-    AddContactMaterial,
-    AddRigidHydroelasticProperties,
     Box,
     CollisionFilterDeclaration,
-    Cylinder,
-    ProximityProperties,
     SceneGraph,
 )
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlantSceneGraph,
     ContactModel,
-    CoulombFriction,
     DiscreteContactApproximation,
     MultibodyPlant,
 )
@@ -52,7 +46,9 @@ from hom.errors import HomError
 from hom.hands.config import HandConfig
 from hom.hands.description import prepare_urdf
 from hom.hands.search import GENERATED_PREFIX, require_description
+from hom.objects import ObjectSpec
 from hom.objects.cylinder import CylinderSpec
+from hom.sim.materials import hydro_props
 
 PALM_JOINTS = ("palm_x", "palm_y", "palm_z", "palm_yaw", "palm_pitch", "palm_roll")
 TABLE_TOP_Z = 0.0
@@ -99,7 +95,7 @@ class SceneInfo:
     palm_base: ModelInstanceIndex
     object: ModelInstanceIndex
     config: HandConfig
-    cylinder: CylinderSpec
+    obj_spec: ObjectSpec
     fingers: list[FingerIndex] = field(default_factory=list)
     palm_q_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     palm_v_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
@@ -115,9 +111,16 @@ class SceneInfo:
     def palm_body(self):
         return self.plant.GetBodyByName(self.config.palm, self.hand)
 
+    object_ids: tuple = ()  # the object's collision geometries
+
     @property
     def object_body(self):
-        return self.plant.GetBodyByName("cylinder", self.object)
+        return self.plant.GetBodyByName(self.obj_spec.name, self.object)
+
+    @property
+    def cylinder(self) -> ObjectSpec:
+        """The object (named for the cylinder experiments that use it)."""
+        return self.obj_spec
 
 
 def description_urdf(config: HandConfig, hand_path: list[str] | None = None) -> Path:
@@ -170,32 +173,20 @@ def _fixed_frame(name, parent, X, inst):
     return FixedOffsetFrame(name, parent, X, inst)
 
 
-def _hydro_props(modulus: float, friction: float, dissipation: float, relax: float,
-                 resolution: float | None = None, rigid: bool = False) -> ProximityProperties:
-    props = ProximityProperties()
-    if rigid:
-        AddRigidHydroelasticProperties(resolution if resolution else 1.0, props)
-    else:
-        AddCompliantHydroelasticProperties(resolution if resolution else 1.0, modulus, props)
-    AddContactMaterial(dissipation=dissipation, friction=CoulombFriction(friction, friction),
-                       properties=props)
-    props.AddProperty("material", "relaxation_time", relax)
-    return props
-
-
 def build_scene(
     builder: DiagramBuilder | None,
     config: HandConfig,
     T_W_palm0: RigidTransform,
-    cylinder: CylinderSpec | None = None,
+    obj: ObjectSpec | None = None,
     settings: ContactSettings | None = None,
     hand_path: list[str] | None = None,
 ) -> SceneInfo:
-    """Add a plant and SceneGraph to ``builder`` with hand, palm base, table and cylinder.
+    """Add a plant and SceneGraph to ``builder`` with hand, palm base, table and object
+    (the cylinder by default).
 
     The plant is finalized; the returned handles index it.
     """
-    cylinder = cylinder or CylinderSpec()
+    obj = obj or CylinderSpec()
     settings = settings or ContactSettings()
     urdf = description_urdf(config, hand_path)
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, settings.time_step)
@@ -212,31 +203,23 @@ def build_scene(
     palm_body = plant.GetBodyByName(config.palm, hand)
     palm_base, _ = _add_palm_base(plant, palm_body, T_W_palm0)
 
-    # Table and cylinder.
-    obj = plant.AddModelInstance("object")
-    cyl = plant.AddRigidBody(
-        "cylinder", obj,
-        SpatialInertia.SolidCylinderWithMass(cylinder.mass, cylinder.radius, cylinder.height,
-                                             [0.0, 0.0, 1.0]))
-    table_props = _hydro_props(0.0, settings.table_friction, settings.dissipation,
+    # Table and object.
+    obj_inst = plant.AddModelInstance("object")
+    obj_body = plant.AddRigidBody(obj.name, obj_inst, obj.spatial_inertia())
+    table_props = hydro_props(0.0, settings.table_friction, settings.dissipation,
                                settings.relaxation_time, rigid=True)
     X_table = RigidTransform([0.0, 0.0, TABLE_TOP_Z - 0.025])
     plant.RegisterCollisionGeometry(plant.world_body(), X_table, Box(0.6, 0.6, 0.05),
                                     "table", table_props)
     plant.RegisterVisualGeometry(plant.world_body(), X_table, Box(0.6, 0.6, 0.05),
                                  "table", np.array([0.55, 0.45, 0.35, 1.0]))
-    cyl_shape = Cylinder(cylinder.radius, cylinder.height)
-    plant.RegisterCollisionGeometry(
-        cyl, RigidTransform(), cyl_shape, "cylinder",
-        _hydro_props(cylinder.hydroelastic_modulus, cylinder.friction, settings.dissipation,
-                     settings.relaxation_time, resolution=cylinder.resolution_hint,
-                     rigid=not cylinder.compliant))
-    plant.RegisterVisualGeometry(cyl, RigidTransform(), cyl_shape, "cylinder",
-                                 np.array([0.2, 0.5, 0.9, 1.0]))
+    object_ids = obj.register(plant, obj_body, dissipation=settings.dissipation,
+                              relaxation_time=settings.relaxation_time)
     _make_hand_compliant(plant, scene_graph, hand, settings)
 
     info = SceneInfo(plant=plant, scene_graph=scene_graph, hand=hand, palm_base=palm_base,
-                     object=obj, config=config, cylinder=cylinder, T_W_palm0=T_W_palm0)
+                     object=obj_inst, config=config, obj_spec=obj, T_W_palm0=T_W_palm0,
+                     object_ids=tuple(object_ids))
     _add_actuators(plant, hand, palm_base, config, settings)
     plant.Finalize()
     _filter_hand_self_collision(plant, scene_graph, hand)
@@ -250,7 +233,7 @@ def _make_hand_compliant(plant, scene_graph, hand, settings: ContactSettings) ->
     Drake represents a compliant ``Mesh`` by its convex hull; for finger links that is the
     shape that touches the object.
     """
-    props = _hydro_props(settings.hand_modulus, settings.hand_friction, settings.dissipation,
+    props = hydro_props(settings.hand_modulus, settings.hand_friction, settings.dissipation,
                          settings.relaxation_time, resolution=settings.hand_resolution_hint)
     from pydrake.geometry import RoleAssign
 
@@ -368,7 +351,7 @@ def finger_geometries(info: SceneInfo, body_name: str) -> list:
 
 
 def set_initial_state(info: SceneInfo, context, q_hand: dict[str, float]) -> None:
-    """Palm at its initial pose (palm joints zero), fingers at ``q_hand``, cylinder on the table.
+    """Palm at its initial pose (palm joints zero), fingers at ``q_hand``, object at rest.
 
     ``context`` is the root (diagram) context.
     """
@@ -380,13 +363,12 @@ def set_initial_state(info: SceneInfo, context, q_hand: dict[str, float]) -> Non
             lo, hi = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
             joint.set_angle(pc, float(np.clip(val, lo, hi))) if isinstance(joint, RevoluteJoint) \
                 else joint.set_translation(pc, float(np.clip(val, lo, hi)))
-    plant.SetFreeBodyPose(pc, info.object_body,
-                          RigidTransform([0.0, 0.0, TABLE_TOP_Z + info.cylinder.height / 2]))
+    plant.SetFreeBodyPose(pc, info.object_body, object_pose_on_table(info.obj_spec))
 
 
-def object_pose_on_table(cylinder: CylinderSpec) -> RigidTransform:
-    """The cylinder standing upright on the table at the world origin."""
-    return RigidTransform(RotationMatrix(), [0.0, 0.0, TABLE_TOP_Z + cylinder.height / 2])
+def object_pose_on_table(obj: ObjectSpec) -> RigidTransform:
+    """The object at rest on the table (the cylinder: upright at the world origin)."""
+    return obj.rest_pose(TABLE_TOP_Z)
 
 
 __all__ = ["SceneInfo", "FingerIndex", "ContactSettings", "build_scene", "finger_geometries",

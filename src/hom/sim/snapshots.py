@@ -22,7 +22,7 @@ def render_strip(run, frames: list[tuple[str, np.ndarray]], out: Path, width: in
 
     sim = run.sim
     builder = DiagramBuilder()
-    info = build_scene(builder, sim.config, sim.T_W_palm0, sim.cylinder)
+    info = build_scene(builder, sim.config, sim.T_W_palm0, sim.obj_spec)
     # Frame the object where it is over the run (the hand holds it): the mean of its
     # positions in the frames, seen from the front right and a little above.
     probe = info.plant.CreateDefaultContext()

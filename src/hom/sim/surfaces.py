@@ -44,7 +44,9 @@ class ContactEstimator:
                       and plant.GetCollisionGeometriesForBody(b)]
             self.finger_surface[k] = body_surface(plant, inspector, bodies, body, target_edge)
         obj = sim.object_body
-        self.object_surface = body_surface(plant, inspector, [obj], obj, target_edge)
+        own = sim.obj_spec.surface()  # a non-convex object brings its own (true) surface
+        self.object_surface = own if own is not None else \
+            body_surface(plant, inspector, [obj], obj, target_edge)
         self.filters: dict[int, tuple[ComplementaryFilter, ComplementaryFilter]] = {}
 
     # -------------------------------------------------------------- closest points

@@ -55,13 +55,13 @@ def hand_reference(config: HandConfig) -> str:
 class TeleopSession:
     """One hand and object in Meshcat with the paper's slider set."""
 
-    def __init__(self, config: HandConfig, meshcat, *, cylinder: CylinderSpec | None = None,
+    def __init__(self, config: HandConfig, meshcat, *, obj=None,
                  hand_path: list[str] | None = None, record_path: Path | None = None,
                  record_dir: Path = Path("recordings"), chunk: float = 0.01,
                  realtime_rate: float = 1.0, log: Callable[[str], None] | None = None):
         self.config = config
         self.meshcat = meshcat
-        self.cylinder = cylinder or CylinderSpec()
+        self.obj = obj or CylinderSpec()
         self.hand_path = hand_path
         self.record_path = Path(record_path) if record_path else None
         self.record_dir = Path(record_dir)
@@ -84,7 +84,7 @@ class TeleopSession:
         """Look at the object from the front-right, a hand's length away."""
         from hom.sim.scene import object_pose_on_table
 
-        p = object_pose_on_table(self.cylinder).translation()
+        p = object_pose_on_table(self.obj).translation()
         self.meshcat.SetCameraPose(p + np.array([0.28, -0.30, 0.18]), p)
 
     # ------------------------------------------------------------------ controls
@@ -141,7 +141,7 @@ class TeleopSession:
             self.run.close()
             _RETIRED.append(self.run)
         self.timeline = LiveTimeline(self.read_command())
-        self.run = build_run(self.config, self.timeline, cylinder=self.cylinder,
+        self.run = build_run(self.config, self.timeline, obj=self.obj,
                              hand_path=self.hand_path, extra=visualizer_hook(self.meshcat))
         self.run.simulator.set_target_realtime_rate(self.realtime_rate)
         self.log(f"teleop: reset ({self.config.name}, t=0)")
@@ -195,7 +195,7 @@ class TeleopSession:
         """The session since the last reset as a replayable timeline."""
         return Recording(hand=hand_reference(self.config),
                          phases=self.timeline.recorded_phases(self.t),
-                         object=object_dict(self.cylinder),
+                         object=object_dict(self.obj),
                          meta={"source": "hom teleop", "sim_time_s": self.t})
 
     def save(self, path: Path | None = None) -> Path:
