@@ -27,6 +27,7 @@ EXPERIMENTS = {
     "free-motion": "hom.experiments.free_motion",
     "pinch-twist": "hom.experiments.pinch_twist",
     "pin-pusher": "hom.experiments.pin_pusher",
+    "screwdriver": "hom.experiments.screwdriver",
 }
 
 
@@ -116,10 +117,10 @@ def cmd_teleop(args) -> int:
     from hom.teleop.viz import start_meshcat
 
     cfg = load_hand(args.hand)
-    cylinder = object_spec(args.object)
+    obj = object_spec(args.object)
     meshcat = start_meshcat(args.port)
     print(f"hom teleop: {cfg.name} in Meshcat at {meshcat.web_url()}", flush=True)
-    session = TeleopSession(cfg, meshcat, cylinder=cylinder, hand_path=args.hand_path,
+    session = TeleopSession(cfg, meshcat, obj=obj, hand_path=args.hand_path,
                             record_path=Path(args.record) if args.record else None,
                             record_dir=Path(args.record_dir),
                             realtime_rate=args.realtime_rate)

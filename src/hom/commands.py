@@ -113,6 +113,8 @@ class Observation:
     in_contact: dict[int, bool]
     object_height: float
     extra: dict[str, float] = field(default_factory=dict)
+    object_pose: np.ndarray | None = None  # X_WO (4x4), the object's world pose
+    palm_pose: np.ndarray | None = None  # X_WP (4x4), the palm's world pose
 
 
 @dataclass

@@ -167,9 +167,10 @@ class Executed:
 
 def execute(name: str, config, tl, out: Path, *, hand_path=None, progress: bool = True,
             snapshot_phases: tuple[str, ...] = (), **build_kw) -> Executed:
-    """Build the run, simulate the timeline to its end, render its snapshot strip, release it."""
+    """Build the run, simulate the timeline to its end, render its snapshots and animation."""
     import time
 
+    from hom.sim.animation import try_write_animation
     from hom.sim.runner import advance, build_run
     from hom.sim.snapshots import phase_frames, render_strip
 
@@ -182,5 +183,6 @@ def execute(name: str, config, tl, out: Path, *, hand_path=None, progress: bool 
     out.mkdir(parents=True, exist_ok=True)
     if snapshot_phases:
         render_strip(r, phase_frames(log, list(snapshot_phases)), out / f"{name}-snapshots.png")
+    try_write_animation(r, out / "animation.html", hand_path=hand_path)
     r.close()
     return Executed(r, log, wall, build_s, float(r.simulator.get_context().get_time()), t_end)

@@ -114,8 +114,12 @@ class HomController(LeafSystem):
 
     def __init__(self, scene: SceneInfo, timeline: Timeline,
                  q_start: np.ndarray, weights: PlannerWeights | None = None,
-                 gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = ()):
+                 gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = (),
+                 observe_tool_axis: bool = False):
         super().__init__()
+        # Observations about the object's long axis (its z) for free fingers, used by the
+        # screwdriver's retract phases: off by default, they cost a frame per free finger.
+        self.observe_tool_axis = observe_tool_axis
         # The scene's plant is also the dynamics model, evaluated in a context of its own.
         self.scene = scene
         self.plant = scene.plant
@@ -142,8 +146,7 @@ class HomController(LeafSystem):
                           for n in names])
         self.lower, self.upper = lower, upper
         healthy_all = np.clip(np.array([cfg.healthy.get(n, 0.0) for n in names]), lower, upper)
-        obj_ids = scene.plant.GetCollisionGeometriesForBody(scene.object_body)
-        self.obj_id = obj_ids[0]
+        self.obj_id = tuple(scene.object_ids)  # the object's geometries (convex parts)
         self.fingers: list[_Finger] = []
         for k, fi in enumerate(scene.fingers, start=1):
             hp = np.array([pos[j] for j in fi.joint_names])
@@ -307,6 +310,9 @@ class HomController(LeafSystem):
             if k is not None:
                 wk = witness[k]
                 out["pusher_side"] = float(np.sign(np.cross(x, wk.p_W0 - o) @ wk.n_W))
+            # The object's long axis from the vertical, signed about M's x (0: upright).
+            z_O, up = X_WO[:3, 2], np.array([0.0, 0.0, 1.0])
+            out["tilt_about_pinch"] = float(np.arctan2(np.cross(up, z_O) @ x, up @ z_O))
         else:
             pair = fingers_in(cmd, "pinch")
             if len(pair) < 2:
@@ -327,6 +333,40 @@ class HomController(LeafSystem):
             R_WB1 = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).rotation().matrix()
             g = pusher_guidance(x, o, axis, d, wk.p_W0, wk.n_W, R_WB1 @ f.axis_B)
             out.update({f"{key}_{k}": val for key, val in g.items()})
+        return out
+
+    def _tool_axis_observations(self, witness, X_WO) -> dict:
+        """Where free fingers are around the object's long axis ``z_O`` (Results D, retract).
+
+        Per free finger ``k``: ``azimuth_k`` (rad), the angle of its witness point on the
+        object about ``z_O``, from the world x (or y) axis projected across ``z_O``; and
+        ``circ_y_k``, ``circ_z_k``, the unit direction ``z_O x n`` (counter-clockwise about
+        ``z_O``) in the finger's GCF tangent axes: a ``v_slide`` along it moves the finger
+        around the tool.
+        """
+        from hom.gcf import frame_from_normal
+
+        out: dict = {}
+        z, o = X_WO[:3, 2], X_WO[:3, 3]
+        ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = ref - z * (ref @ z)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(z, e1)
+        for k, fc in self.commanded.fingers.items():
+            if fc.mode != "free":
+                continue
+            f = self.fingers[k - 1]
+            wk = witness[k]
+            r = wk.p_W0 - o
+            out[f"azimuth_{k}"] = float(np.arctan2(r @ e2, r @ e1))
+            R_WB1 = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).rotation().matrix()
+            R = frame_from_normal(wk.n_W, R_WB1 @ f.axis_B)
+            t = np.cross(z, -wk.n_W)  # -n: the outward normal of the object at the witness
+            t_norm = np.linalg.norm(t)
+            if t_norm > 1e-9:
+                t /= t_norm
+            out[f"circ_y_{k}"] = float(t @ R[:, 1])
+            out[f"circ_z_{k}"] = float(t @ R[:, 2])
         return out
 
     # ------------------------------------------------------------------ the loop
@@ -355,9 +395,11 @@ class HomController(LeafSystem):
         # phase condition asks about.
         witness = _LazyWitness(query, self.fingers, self.obj_id)
         extra = self._pinch_observations(T_PB0, witness, X_WO)
+        if self.observe_tool_axis:
+            extra.update(self._tool_axis_observations(witness, X_WO))
         obs_fn = lambda tp: Observation(  # noqa: E731
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
-            object_height=float(X_WO[2, 3]), extra=extra)
+            object_height=float(X_WO[2, 3]), extra=extra, object_pose=X_WO, palm_pose=X_WP)
         cmd = self.timeline.update(obs_fn, t)
         self.commanded = cmd
 
@@ -424,7 +466,7 @@ class HomController(LeafSystem):
             V0_ref = cmd.object_twist
             if fc.mode == "pusher":
                 V0_ref = self._pusher_twist(f, cmd, contact_points, w, T_PB0, X_WO)
-            elif pushers and fc.mode == "pinch":
+            elif pushers and fc.mode == "pinch" and cmd.s != 0.0:
                 V0_ref = np.zeros(6)  # the pinch holds while the pusher turns the object
             b = -Ad0 @ V0_ref
             v_ref = fc.v_ref

@@ -14,6 +14,7 @@ from pydrake.systems.framework import DiagramBuilder
 from hom.commands import Timeline
 from hom.errors import HomError
 from hom.hands.config import HandConfig
+from hom.objects import ObjectSpec
 from hom.objects.cylinder import CylinderSpec
 from hom.planner import PlannerWeights
 from hom.sim.controller import ControllerGains, HomController
@@ -35,22 +36,28 @@ class Run:
         self.controller.surfaces = None
 
 
-def palm_start_pose(config: HandConfig, cylinder: CylinderSpec) -> RigidTransform:
-    """The palm's world pose at the pregrasp (the cylinder standing on the table)."""
-    if config.pregrasp is None:
+def palm_start_pose(config: HandConfig, obj: ObjectSpec, pregrasp=None) -> RigidTransform:
+    """The palm's world pose at the pregrasp (``palm_in_object``, the object at rest on the
+    table); ``pregrasp`` defaults to the config's (the cylinder's)."""
+    pregrasp = pregrasp or config.pregrasp
+    if pregrasp is None:
         raise HomError(f"{config.path}: no 'pregrasp' section; generate one with "
                        f"`hom hand init` or `hom hand pregrasp {config.path}`")
-    X_OP = RigidTransform(RollPitchYaw(config.pregrasp.palm_rpy), config.pregrasp.palm_xyz)
-    return object_pose_on_table(cylinder).multiply(X_OP)
+    X_OP = RigidTransform(RollPitchYaw(pregrasp.palm_rpy), pregrasp.palm_xyz)
+    return object_pose_on_table(obj).multiply(X_OP)
 
 
-def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec | None = None,
+def build_run(config: HandConfig, timeline: Timeline, *, obj: ObjectSpec | None = None,
               settings: ContactSettings | None = None, weights: PlannerWeights | None = None,
               gains: ControllerGains | None = None, watch_fingers: tuple[int, ...] = (),
               hand_path: list[str] | None = None, cameras=(),
               align_object_to_pinch: tuple[int, int] | None = None,
-              estimate_contact: bool = True, extra=None) -> Run:
-    """The simulation diagram for one hand, object and timeline.
+              estimate_contact: bool = True, extra=None, pregrasp=None,
+              observe_tool_axis: bool = False) -> Run:
+    """The simulation diagram for one hand, object (the cylinder by default) and timeline.
+
+    ``pregrasp`` (a :class:`hom.hands.config.Pregrasp`) overrides the config's: the start
+    joints and the palm pose in the object frame.
 
     ``extra(builder, sim)``, if given, is called just before ``builder.Build()`` (to add,
     e.g., a Meshcat visualizer).
@@ -60,14 +67,15 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     from hom.sim.scene import set_initial_state
 
     require_description(config, hand_path)
-    cylinder = cylinder or CylinderSpec()
-    X_WP0 = palm_start_pose(config, cylinder)
+    obj = obj or CylinderSpec()
+    pregrasp = pregrasp or config.pregrasp
+    X_WP0 = palm_start_pose(config, obj, pregrasp)
     builder = DiagramBuilder()
-    sim = build_scene(builder, config, X_WP0, cylinder, settings, hand_path)
+    sim = build_scene(builder, config, X_WP0, obj, settings, hand_path)
     plant = sim.plant
     q_start_ctx = plant.CreateDefaultContext()
     q_hand = dict(config.healthy)
-    q_hand.update(config.pregrasp.joints)
+    q_hand.update(pregrasp.joints)
     for name, val in q_hand.items():
         if plant.HasJointNamed(name, sim.hand):
             j = plant.GetJointByName(name, sim.hand)
@@ -75,10 +83,10 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
             q = plant.GetPositions(q_start_ctx)
             q[j.position_start()] = float(np.clip(val, lo, hi))
             plant.SetPositions(q_start_ctx, q)
-    plant.SetFreeBodyPose(q_start_ctx, sim.object_body, object_pose_on_table(cylinder))
+    plant.SetFreeBodyPose(q_start_ctx, sim.object_body, object_pose_on_table(obj))
     q_start = plant.GetPositions(q_start_ctx)
     ctrl = builder.AddSystem(HomController(sim, timeline, q_start, weights, gains,
-                                           watch_fingers))
+                                           watch_fingers, observe_tool_axis))
     ctrl.set_name("hom_controller")
     if estimate_contact:
         from hom.sim.surfaces import ContactEstimator
@@ -99,7 +107,7 @@ def build_run(config: HandConfig, timeline: Timeline, *, cylinder: CylinderSpec 
     ctx = simulator.get_mutable_context()
     set_initial_state(sim, ctx, q_hand)
     if align_object_to_pinch is not None:
-        _align_object(sim, ctx, align_object_to_pinch, cylinder)
+        _align_object(sim, ctx, align_object_to_pinch, obj)
     simulator.Initialize()
     return Run(diagram, simulator, sim, ctrl, cams)
 
@@ -128,7 +136,7 @@ def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
     return time.perf_counter() - t0
 
 
-def _align_object(sim: SceneInfo, root_ctx, pair: tuple[int, int], cylinder) -> None:
+def _align_object(sim: SceneInfo, root_ctx, pair: tuple[int, int], obj: ObjectSpec) -> None:
     """Turn the (symmetric) cylinder about its axis so its body y-axis lies along the pinch.
 
     As in the paper (Results B): the cylinder frame's y-axis nearly parallel to the pinch
@@ -139,12 +147,12 @@ def _align_object(sim: SceneInfo, root_ctx, pair: tuple[int, int], cylinder) -> 
 
     plant, sg = sim.plant, sim.scene_graph
     query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(root_ctx))
-    obj_id = plant.GetCollisionGeometriesForBody(sim.object_body)[0]
-    pts = [witness_pair(query, finger_geometries(sim, sim.fingers[k - 1].body_name), obj_id).p_W0
+    pts = [witness_pair(query, finger_geometries(sim, sim.fingers[k - 1].body_name),
+                        sim.object_ids).p_W0
            for k in pair]
     d = pts[1] - pts[0]
     yaw = float(np.arctan2(d[1], d[0])) - np.pi / 2
-    X = object_pose_on_table(cylinder)
+    X = object_pose_on_table(obj)
     pc = plant.GetMyMutableContextFromRoot(root_ctx)
     plant.SetFreeBodyPose(pc, sim.object_body,
                           RigidTransform(RollPitchYaw(0.0, 0.0, yaw), X.translation()))

@@ -215,6 +215,11 @@ def build_scene(
                                  "table", np.array([0.55, 0.45, 0.35, 1.0]))
     object_ids = obj.register(plant, obj_body, dissipation=settings.dissipation,
                               relaxation_time=settings.relaxation_time)
+    # Fixtures the object brings (a tool rest): rigid, fixed to the world, like the table.
+    for name, box, X in (obj.fixtures() if hasattr(obj, "fixtures") else ()):
+        plant.RegisterCollisionGeometry(plant.world_body(), X, box, name, table_props)
+        plant.RegisterVisualGeometry(plant.world_body(), X, box, name,
+                                     np.array([0.45, 0.45, 0.5, 1.0]))
     _make_hand_compliant(plant, scene_graph, hand, settings)
 
     info = SceneInfo(plant=plant, scene_graph=scene_graph, hand=hand, palm_base=palm_base,

@@ -1,0 +1,233 @@
+"""A pregrasp for picking a tool that lies on the table (Results D: "fingers 1 and 3 picked up
+the screwdriver from a table in a pinch").
+
+The hand keeps the orientation of its cylinder pregrasp (fingers down), turned about the
+vertical so that the pinch axis of ``pair`` runs across the tool's long axis. The solver then
+finds the pinching fingers' joints and the palm position such that
+
+* each pinching finger body is at ``clearance`` from the tool (signed distance, Drake),
+* the two witness normals are opposite (antipodal) and orthogonal to the tool's long axis,
+* the witness points on the tool lie at the grasp station ``station`` along that axis,
+* no hand geometry comes closer than ``table_clearance`` to the table, and the other fingers
+  stay ``clearance + 6 mm`` from the tool.
+
+A thin tool lying on a table cannot be pinched at its equator by fingertips wider than it is
+tall: the table term then lifts the contacts above the equator, and the antipodal term keeps
+them as opposed as that allows. The result is cached (keyed by the hand's config, the tool's
+parameters and the request), so every run after the first starts at once.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from scipy.optimize import least_squares
+
+from hom.cache import content_key, entry_dir
+from hom.errors import HomError
+from hom.hands.config import HandConfig, Pregrasp
+from hom.sim.queries import min_distance, witness_pair
+from hom.sim.scene import build_scene, finger_geometries
+
+VERSION = "3"  # bump when the solver changes (cache key)
+
+
+@dataclass(frozen=True)
+class ToolPinchRequest:
+    """What the pregrasp must achieve (object-frame quantities)."""
+
+    pair: tuple[int, int] = (1, 3)
+    station: float = 0.1  # m along the tool's long axis (object z) where the pinch sits
+    clearance: float = 0.005  # m, pinching fingers to the tool
+    # m, any hand geometry to the table: closing by ``clearance`` along normals tilted down
+    # into the tool must not reach the table
+    table_clearance: float = 0.003
+
+
+@dataclass
+class ToolPregrasp:
+    pregrasp: Pregrasp
+    distances: tuple[float, float]
+    antipodal: float  # n1 . n2 (-1: exactly opposed)
+    table_clearance: float
+    other_clearance: float
+    cost: float
+
+
+def _pair_bodies(config: HandConfig, pair: tuple[int, int]):
+    n = len(config.fingers)
+    for k in pair:
+        if not 1 <= k <= n:
+            raise HomError(f"{config.path}: the tool pinch needs finger {k}, the hand has {n}")
+    return config.fingers[pair[0] - 1], config.fingers[pair[1] - 1]
+
+
+def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = None,
+                        hand_path=None) -> ToolPregrasp:
+    """Solve (no cache) for a pregrasp pinching the lying tool ``obj`` with ``request.pair``."""
+    req = request or ToolPinchRequest()
+    if config.pregrasp is None:
+        raise HomError(f"{config.path}: no 'pregrasp' section (the hand's orientation comes "
+                       f"from it); generate one with `hom hand pregrasp {config.path}`")
+    f1, f2 = _pair_bodies(config, req.pair)
+    # The hand's world orientation from its cylinder pregrasp (the cylinder stands upright,
+    # so its frame is the world's up to a translation).
+    R_cyl = RotationMatrix(RollPitchYaw(config.pregrasp.palm_rpy))
+    X_WO = obj.rest_pose(0.0)
+    axis_W = X_WO.rotation().col(2)
+    station_W = X_WO.multiply([0.0, 0.0, req.station])
+
+    def scene(R_WP: RotationMatrix):
+        builder = DiagramBuilder()
+        X = RigidTransform(R_WP, station_W + np.array([0.0, 0.0, 0.15]))
+        info = build_scene(builder, config, X, obj, hand_path=hand_path)
+        diagram = builder.Build()
+        ctx = diagram.CreateDefaultContext()
+        return info, diagram, ctx
+
+    info, diagram, ctx = scene(R_cyl)
+    plant = info.plant
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    names = info.hand_joint_names
+    lower = np.array([plant.GetJointByName(n, info.hand).position_lower_limits()[0]
+                      for n in names])
+    upper = np.array([plant.GetJointByName(n, info.hand).position_upper_limits()[0]
+                      for n in names])
+    healthy = np.clip(np.array([config.healthy.get(n, 0.0) for n in names]), lower, upper)
+    start = dict(config.healthy)
+    start.update(config.pregrasp.joints)
+    q_start = np.clip(np.array([start.get(n, 0.0) for n in names]), lower, upper)
+
+    def body_W(name: str) -> np.ndarray:
+        return plant.EvalBodyPoseInWorld(pctx, plant.GetBodyByName(name, info.hand)).translation()
+
+    # Turn the hand about the vertical so the pinch axis (tip 1 -> tip 2) is across the tool.
+    q = plant.GetPositions(pctx)
+    q[info.hand_q_idx] = q_start
+    plant.SetPositions(pctx, q)
+    a = body_W(f2.body) - body_W(f1.body)
+    a_h = a - axis_W * (a @ axis_W)
+    a_h[2] = 0.0
+    if np.linalg.norm(a_h) < 1e-6:
+        raise HomError(f"{config.path}: fingers {req.pair} are not apart across the tool")
+    across = np.cross([0.0, 0.0, 1.0], axis_W)
+    psi = float(np.arctan2(np.cross(a_h, across)[2], a_h @ across))
+    R_WP = RotationMatrix.MakeZRotation(psi).multiply(R_cyl)
+    info, diagram, ctx = scene(R_WP)
+    plant = info.plant
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    sg = info.scene_graph
+    sgctx = sg.GetMyContextFromRoot(ctx)
+    obj_ids = info.object_ids
+    table_ids = plant.GetCollisionGeometriesForBody(plant.world_body())
+    pos = {n: i for i, n in enumerate(names)}
+    var_idx = np.array([pos[j] for j in (*f1.joints, *f2.joints)])
+    ids1, ids2 = finger_geometries(info, f1.body), finger_geometries(info, f2.body)
+    welded = set()
+    for b in (f1.body, f2.body):
+        for wb in plant.GetBodiesWeldedTo(plant.GetBodyByName(b, info.hand)):
+            welded.add(wb.name())
+    hand_ids, other_ids = [], []
+    for bi in plant.GetBodyIndices(info.hand):
+        body = plant.get_body(bi)
+        g = plant.GetCollisionGeometriesForBody(body)
+        hand_ids.extend(g)
+        if body.name() not in welded:
+            other_ids.extend(g)
+    other_clearance = req.clearance + 0.006
+    palm_t = info.palm_q_idx  # palm x, y, z, yaw, pitch, roll about the start pose
+    q_base = plant.GetPositions(pctx).copy()
+    q_base[info.hand_q_idx] = q_start
+    q_base[info.object_q_idx] = plant.GetPositions(pctx)[info.object_q_idx]
+
+    def set_z(z):
+        q = q_base.copy()
+        qh = q_start.copy()
+        qh[var_idx] = z[: len(var_idx)]
+        q[info.hand_q_idx] = qh
+        q[palm_t] = z[len(var_idx):]
+        plant.SetPositions(pctx, q)
+        plant.SetFreeBodyPose(pctx, info.object_body, X_WO)
+        return sg.get_query_output_port().Eval(sgctx)
+
+    wn = [0.5]
+
+    def residuals(z):
+        query = set_z(z)
+        w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
+        res = [100.0 * (w1.distance - req.clearance), 100.0 * (w2.distance - req.clearance),
+               wn[0] * (w1.n_W @ w2.n_W + 1.0), wn[0] * (w1.n_W @ axis_W),
+               wn[0] * (w2.n_W @ axis_W),
+               10.0 * ((w1.p_W0 - station_W) @ axis_W), 10.0 * ((w2.p_W0 - station_W) @ axis_W)]
+        res.append(100.0 * max(0.0, req.table_clearance - min_distance(query, hand_ids,
+                                                                       table_ids)))
+        if other_ids:
+            res.append(60.0 * max(0.0, other_clearance - min_distance(query, other_ids,
+                                                                      obj_ids)))
+        res.extend(0.02 * (z[: len(var_idx)] - healthy[var_idx]))
+        res.extend(0.05 * z[len(var_idx) + 3:])  # stay near the hand's usual orientation
+        return np.array(res)
+
+    # Initial palm offset: the middle of the two fingertips 25 mm above the grasp station.
+    set_z(np.concatenate([q_start[var_idx], np.zeros(6)]))
+    mid = 0.5 * (body_W(f1.body) + body_W(f2.body))
+    p0 = np.concatenate([R_WP.inverse().multiply(station_W + np.array([0.0, 0.0, 0.025]) - mid),
+                         np.zeros(3)])
+    span = np.array([0.12, 0.12, 0.12, 0.6, 0.6, 0.6])
+    lb = np.concatenate([lower[var_idx], p0 - span])
+    ub = np.concatenate([upper[var_idx], p0 + span])
+    best = None
+    for dz, curl in ((0.0, 1.0), (0.01, 1.3), (-0.01, 0.8), (0.02, 1.6)):
+        seed = np.clip(q_start[var_idx] * curl, lower[var_idx], upper[var_idx])
+        dp = np.concatenate([R_WP.inverse().multiply([0, 0, dz]), np.zeros(3)])
+        z0 = np.clip(np.concatenate([seed, p0 + dp]), lb, ub)
+        wn[0] = 0.5
+        s = least_squares(residuals, z0, bounds=(lb, ub), diff_step=1e-4, max_nfev=200)
+        for w in (1.5, 3.0, 8.0):
+            wn[0] = w
+            s = least_squares(residuals, s.x, bounds=(lb, ub), diff_step=1e-4, max_nfev=150)
+        if best is None or s.cost < best.cost:
+            best = s
+        if best.cost < 2e-3:
+            break
+    query = set_z(best.x)
+    w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
+    X_WP = plant.EvalBodyPoseInWorld(pctx, info.palm_body)
+    X_OP = X_WO.inverse().multiply(X_WP)
+    qh = q_start.copy()
+    qh[var_idx] = best.x[: len(var_idx)]
+    pre = Pregrasp(joints={n: float(round(v, 5)) for n, v in zip(names, qh, strict=True)},
+                   palm_xyz=tuple(float(round(v, 6)) for v in X_OP.translation()),
+                   palm_rpy=tuple(float(round(v, 6))
+                                  for v in X_OP.rotation().ToRollPitchYaw().vector()))
+    return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
+                        float(min_distance(query, hand_ids, table_ids)),
+                        float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0,
+                        float(best.cost))
+
+
+def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = None,
+                  hand_path=None) -> ToolPregrasp:
+    """:func:`solve_tool_pregrasp`, cached by the hand's config, the tool and the request."""
+    req = request or ToolPinchRequest()
+    cfg_text = config.path.read_text() if config.path and config.path.exists() else config.name
+    key = content_key(VERSION, cfg_text, json.dumps(obj.to_dict(), sort_keys=True),
+                      json.dumps(asdict(req), sort_keys=True))
+    path = entry_dir("tool_pregrasps", key) / "pregrasp.json"
+    if path.exists():
+        d = json.loads(path.read_text())
+        p = d["pregrasp"]
+        return ToolPregrasp(Pregrasp(p["joints"], tuple(p["palm_xyz"]), tuple(p["palm_rpy"])),
+                            tuple(d["distances"]), d["antipodal"], d["table_clearance"],
+                            d["other_clearance"], d["cost"])
+    res = solve_tool_pregrasp(config, obj, req, hand_path)
+    d = asdict(res)
+    path.write_text(json.dumps(d, indent=1))
+    return res
+
+
+__all__ = ["ToolPinchRequest", "ToolPregrasp", "solve_tool_pregrasp", "tool_pregrasp"]
