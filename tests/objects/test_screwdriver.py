@@ -175,7 +175,7 @@ def test_spatial_inertia_is_about_the_blade_end():
 
 def test_curvature_on_the_shaft_and_the_flutes():
     S = SPEC.surface()
-    assert S is SPEC.surface()  # built once
+    assert S is not SPEC.surface()  # each run owns (and drops) its own
     rs, R, d, n = (SPEC.shaft_diameter / 2, SPEC.handle_diameter / 2, SPEC.flute_depth,
                    SPEC.n_flutes)
 

@@ -153,6 +153,18 @@ def format_profile(p: dict) -> str:
     return "\n".join([f"profile ({p['updates']} controller updates, {wall:.2f} s wall):", *lines])
 
 
+def timed_out_phases(tl) -> list[str]:
+    """Event phases of a finished timeline that ended on their time limit, not their event."""
+    by_name = {p.name: p for p in tl.phases}
+    out = []
+    tr = tl.transitions
+    for (t0, n), (t1, _) in zip(tr, tr[1:], strict=False):
+        p = by_name.get(n)
+        if p is not None and p.until is not None and t1 - t0 >= p.duration - 0.003:
+            out.append(n)
+    return out
+
+
 @dataclass
 class Executed:
     """A finished simulation of a timeline: the run, its log and its timings."""
@@ -178,11 +190,14 @@ def execute(name: str, config, tl, out: Path, *, hand_path=None, progress: bool 
     r = build_run(config, tl, hand_path=hand_path, **build_kw)
     build_s = time.perf_counter() - t0
     t_end = tl.total_duration
-    wall = advance(r, t_end, progress=progress, label=f"{name} {config.name}")
-    log = r.controller.log
-    out.mkdir(parents=True, exist_ok=True)
-    if snapshot_phases:
-        render_strip(r, phase_frames(log, list(snapshot_phases)), out / f"{name}-snapshots.png")
-    try_write_animation(r, out / "animation.html", hand_path=hand_path)
-    r.close()
+    try:
+        wall = advance(r, t_end, progress=progress, label=f"{name} {config.name}")
+        log = r.controller.log
+        out.mkdir(parents=True, exist_ok=True)
+        if snapshot_phases:
+            render_strip(r, phase_frames(log, list(snapshot_phases)),
+                         out / f"{name}-snapshots.png")
+        try_write_animation(r, out / "animation.html", hand_path=hand_path)
+    finally:
+        r.close()  # the estimator's libigl trees go now, also when the run raised
     return Executed(r, log, wall, build_s, float(r.simulator.get_context().get_time()), t_end)

@@ -37,6 +37,7 @@ from hom.experiments.common import (
     execute,
     plot_tracking,
     step_magnitude,
+    timed_out_phases,
 )
 from hom.experiments.pinch_twist import PAIR, PINCH_DEPTH, lowest_point_z, pick_phases
 from hom.gcf import SEP, SLIDE
@@ -271,23 +272,12 @@ def pin_pusher_metrics(log, cyl, tl: Timeline):
     notes: list[str] = []
     if m["cycles"] < 2:
         notes.append(f"{m['cycles']} rotation cycle(s) completed; phases: {' > '.join(names)}")
-    timed_out = _timed_out(tl)
+    timed_out = timed_out_phases(tl)
     if timed_out:
         notes.append("phases ended on their time limit: " + ", ".join(timed_out))
     ok = bool(completed and m["tripod"] and not m["dropped"] and m["cycles"] >= 2)
     return m, ok, notes
 
-
-def _timed_out(tl: Timeline) -> list[str]:
-    """Event phases that ended on their time limit instead of their event."""
-    by_name = {p.name: p for p in tl.phases}
-    out = []
-    tr = tl.transitions
-    for (t0, n), (t1, _) in zip(tr, tr[1:], strict=False):
-        p = by_name.get(n)
-        if p is not None and p.until is not None and t1 - t0 >= p.duration - 0.003:
-            out.append(n)
-    return out
 
 
 def _angles(log):

@@ -26,7 +26,13 @@ from pathlib import Path
 import numpy as np
 
 from hom.commands import Command, FingerCommand, Observation, Phase, Timeline
-from hom.experiments.common import ANGULAR_STEP, LINEAR_STEP, Result, execute
+from hom.experiments.common import (
+    ANGULAR_STEP,
+    LINEAR_STEP,
+    Result,
+    execute,
+    timed_out_phases,
+)
 from hom.experiments.pin_pusher import Steered
 from hom.gcf import SEP, SLIDE
 from hom.hands.config import HandConfig
@@ -44,7 +50,7 @@ PUSH_DEPTH = 0.006  # m, finger 2 as pusher / pressing
 LIFT_SPEED = 0.03  # m/s
 DESCEND_SPEED = 0.03  # m/s
 LIFT_MARGIN = 0.025  # m, the hanging tool's tip above the table after the lift
-STATION_FROM_BACK = 0.018  # m, the pinch station from the cap's top, along the tool
+STATION_FROM_BACK = 0.018  # m, pinch station from the cap top (at 40 mm the tool slipped out)
 TURN_RATE = ANGULAR_STEP  # rad/s, the object body w_z reference while turning
 TURN_DEG = 35.0  # per turn, at most
 CYCLES = 4
@@ -162,12 +168,14 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
         Phase("swing", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",))), 3.0, until=hang,
               until_name="hanging within 20 deg of vertical"),
         Phase("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
-                                 FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 1.5,
+                                 FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 3.0,
               until=near2, until_name="finger 2 near"),
-        Phase("touch_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 1.0, until=touch2,
+        Phase("touch_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 1.5, until=touch2,
               until_name="finger 2 touches"),
-        Steered("align", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 3.0, until=upright,
-                until_name=f"within {ALIGNED_DEG} deg of vertical", steer=align_steer),
+        Steered("align", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 4.0,
+                until=lambda o: touch2(o) and upright(o),
+                until_name=f"finger 2 in contact, within {ALIGNED_DEG} deg of vertical",
+                steer=align_steer),
         Phase("regrip", _cmd(grip, PRESS), 0.3),
         Phase("descend", _cmd(grip, PRESS, palm_twist=_palm_up(R_WP, -DESCEND_SPEED)),
               (lift_h + 0.02) / DESCEND_SPEED, until=on_table, until_name="tip on the table"),
@@ -196,7 +204,7 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
     grip = _pinch(GRIP_DEPTH, zero=("roll",))
     phases = [
-        Phase(f"turn_{tag}", _cmd(grip, PRESS, object_twist=turn), 1.5, until=turned,
+        Phase(f"turn_{tag}", _cmd(grip, PRESS, object_twist=turn), 2.5, until=turned,
               until_name=f"{TURN_DEG} deg about the long axis"),
     ]
     if last:
@@ -220,8 +228,9 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
                 steer=retract_steer(-1.0)),
         Phase(f"reach_{tag}", _cmd(_pinch(0.0, CLOSE_SPEED), PRESS), 0.8, until=both_near,
               until_name="fingers 1 and 3 near"),
-        Phase(f"regrasp_{tag}", _cmd(_pinch(GRIP_DEPTH), PRESS), 0.8, until=both_touch,
+        Phase(f"regrasp_{tag}", _cmd(_pinch(LOOSE_DEPTH), PRESS), 0.8, until=both_touch,
               until_name="fingers 1 and 3 in contact"),
+        Phase(f"tighten_{tag}", _cmd(_pinch(GRIP_DEPTH), PRESS), 0.3),
     ]
     return phases
 
@@ -286,7 +295,8 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
     held = np.array([all(x.contact.get(k, False) for k in PAIR) for x in log])
     m["picked"] = bool(lifted.any() and (low[lifted][-10:] > 0.01).all() and held[lifted][-10:]
                        .all())
-    wield = np.isin(kind, ("press", "turn", "release", "retract", "reach", "regrasp", "hold"))
+    wield = np.isin(kind, ("press", "turn", "release", "retract", "reach", "regrasp", "tighten",
+                           "hold"))
     if wield.any():
         first = int(np.argmax(wield))
         m["loaded_tilt_deg"] = float(tilt_deg[first])
@@ -307,7 +317,7 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
     m["dropped"] = bool(tilt_deg[-1] > 30.0 or not any(end.contact.get(k, False)
                                                        for k in (*PAIR, PUSHER)))
     notes: list[str] = []
-    timed_out = _timed_out(tl)
+    timed_out = timed_out_phases(tl)
     if timed_out:
         notes.append("phases ended on their time limit: " + ", ".join(timed_out))
     ok = bool(m["picked"] and m["loaded_tilt_deg"] is not None and m["loaded_tilt_deg"] <= 10
@@ -315,16 +325,6 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
               and not m["dropped"] and (tl.finished or names[-1] == "hold"))
     return m, ok, notes
 
-
-def _timed_out(tl: Timeline) -> list[str]:
-    by_name = {p.name: p for p in tl.phases}
-    out = []
-    tr = tl.transitions
-    for (t0, n), (t1, _) in zip(tr, tr[1:], strict=False):
-        p = by_name.get(n)
-        if p is not None and p.until is not None and t1 - t0 >= p.duration - 0.003:
-            out.append(n)
-    return out
 
 
 def plot_screwdriver(path: Path, log, sd: ScrewdriverSpec, hand: str) -> Path:

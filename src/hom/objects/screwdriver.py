@@ -152,12 +152,9 @@ class ScrewdriverSpec:
         return [bool(V[:, 2].mean() < self.z_handle) for V, _ in self._parts]
 
     def surface(self):
-        """:class:`hom.estimation.surface.Surface` of :meth:`mesh` (curvature computed once per
-        spec; the same object on every call)."""
-        return self._surface
-
-    @cached_property
-    def _surface(self):
+        """A new :class:`hom.estimation.surface.Surface` of :meth:`mesh` (curvature by libigl,
+        ~0.13 s for its 16k faces). Not kept on the spec: the run that asks owns it and drops
+        it (its libigl tree) when it closes."""
         from hom.estimation.surface import Surface
 
         return Surface(self._mesh.V, self._mesh.F)

@@ -1,0 +1,59 @@
+"""Experiment 4 end to end: the pick (short, default suite) and the whole run (slow)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from hom.commands import Timeline
+from hom.experiments import screwdriver as S
+from hom.hands.search import load_hand
+from hom.hands.tool_pregrasp import tool_pregrasp
+from hom.sim.runner import advance, build_run
+
+
+def _timeline(hand: str):
+    cfg = load_hand(hand)
+    sd = S.spec()
+    tp = tool_pregrasp(cfg, sd, S.request(sd))
+    X_OP = RigidTransform(RollPitchYaw(tp.pregrasp.palm_rpy), tp.pregrasp.palm_xyz)
+    R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
+    cfg = replace(cfg, pregrasp=tp.pregrasp)
+    return cfg, sd, S.timeline(cfg, sd, R_WP)
+
+
+def test_wuji_picks_the_screwdriver_off_its_rest(hands_dir):
+    """Fingers 1 and 3 close, squeeze and the palm lifts: the tool leaves the rest, held."""
+    cfg, sd, tl = _timeline("wuji")
+    names = [p.name for p in tl.phases]
+    phases = tl.phases[: names.index("lift") + 1]
+    lift = phases[-1]
+    phases[-1] = type(lift)(lift.name, lift.command, 1.0)  # 30 mm of the lift
+    short = Timeline(phases)
+    r = build_run(cfg, short, obj=sd, observe_tool_axis=True)
+    try:
+        advance(r, short.total_duration, progress=False)
+        log = r.controller.log
+    finally:
+        r.close()
+    assert [n for _, n in short.transitions][:4] == ["settle", "close", "squeeze", "grip"]
+    end = log[-1]
+    assert all(end.contact.get(k) for k in S.PAIR)
+    rest_low = sd.rest_pose(0.0).translation()[2]
+    low = sd.lowest_point_z(end.object_pose)
+    assert low > sd.height + 0.015, (low, rest_low)  # lifted clear of the 14 mm rest
+    assert np.isfinite(end.q).all()
+
+
+@pytest.mark.slow
+def test_wuji_screwdriver_full_run(hands_dir, tmp_path):
+    res = S.run(load_hand("wuji"), tmp_path, progress=False)
+    m = res.metrics
+    assert (tmp_path / "animation.html").is_file()
+    assert m["picked"] and not m["dropped"], m
+    assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
+    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0, m
+    assert res.success
