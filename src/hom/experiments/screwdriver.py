@@ -46,6 +46,7 @@ PUSHER = 2
 CLOSE_SPEED = 0.02  # m/s, v_sep,ref while closing
 GRIP_DEPTH = 0.03  # m, reference penetration while immobilized (~7 N)
 LOOSE_DEPTH = 0.008  # m, while the tool swings about the pinch axis
+LOOSEN_S = 2.0  # s, the ramp from GRIP_DEPTH to LOOSE_DEPTH
 PUSH_DEPTH = 0.006  # m, finger 2 as pusher / pressing
 LIFT_SPEED = 0.03  # m/s
 DESCEND_SPEED = 0.03  # m/s
@@ -114,6 +115,14 @@ def _palm_up(R_WP: np.ndarray, speed: float) -> np.ndarray:
     return np.concatenate([np.zeros(3), R_WP.T @ np.array([0.0, 0.0, speed])])
 
 
+def loosen_steer(o: Observation, ph: Phase) -> Command:
+    """The pinch loosens gradually (``LOOSEN_S`` from the grip to ``LOOSE_DEPTH``): the tool
+    starts to swing when the pinch's friction torque falls below gravity's, and swings slowly
+    rather than dropping out of an abrupt release."""
+    a = min(1.0, o.t_phase / LOOSEN_S)
+    return _cmd(_pinch(GRIP_DEPTH + a * (LOOSE_DEPTH - GRIP_DEPTH), zero=("spin",)))
+
+
 def align_steer(o: Observation, ph: Phase) -> Command:
     """Finger 2 turns the tool about the pinch axis toward vertical: ``s`` proportional to the
     signed tilt about M's x, capped at the paper's 40 deg/s step."""
@@ -165,8 +174,8 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
         Phase("grip", _cmd(grip), 0.3),
         Phase("lift", _cmd(grip, palm_twist=_palm_up(R_WP, LIFT_SPEED)),
               lift_h / LIFT_SPEED),
-        Phase("swing", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",))), 3.0, until=hang,
-              until_name="hanging within 20 deg of vertical"),
+        Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 4.0, until=hang,
+                until_name="hanging within 20 deg of vertical", steer=loosen_steer),
         Phase("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
                                  FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 3.0,
               until=near2, until_name="finger 2 near"),
