@@ -230,6 +230,17 @@ class FingerPlanner:
             self._other_weights = wt
         return self._other_data
 
+    def kernel_data(self, weights: PlannerWeights | None = None) -> Array:
+        """The compiled kernels' constants of this finger's eq. 2 for these weights.
+
+        In :func:`hom.planner_kernel.planner_data`'s layout, for compiled callers that solve
+        eq. 2 inside their own kernel (:func:`hom.planner_kernel.solve_eq2` is callable from
+        numba code); such solves do not set :attr:`last_status` and :attr:`last_solver`, and
+        a status other than 1 is the caller's to handle (e.g. by :meth:`solve`, which falls
+        back to DAQP). Cached per weights object, like :meth:`solve`'s.
+        """
+        return self._data(weights)
+
     def _arrays(
         self, A: ArrayLike, b: ArrayLike, v_ref: ArrayLike, theta: ArrayLike,
         theta_healthy: ArrayLike

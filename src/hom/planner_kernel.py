@@ -14,31 +14,18 @@ each step solves the equality-constrained QP on the free variables by Cholesky, 
 returned point is the exact minimizer on its final active set (rounding only).
 
 Compiled once per machine and version of this file (~8 s; loading the cached kernels ~1 s):
-numba's cache goes to the user cache dir (``hom.cache``), never next to the source.
-``NUMBA_CACHE_DIR`` is set to ``<hom cache>/numba`` before numba is imported, unless the user
-set it. Importing this module loads (or compiles) the kernels for writable C-contiguous
-float64 arrays only, so a call never compiles; other inputs raise ``TypeError`` and are
+numba's cache goes to the user cache dir (``hom.cache``), never next to the source:
+:mod:`hom.jit` sets ``NUMBA_CACHE_DIR`` to ``<hom cache>/numba`` unless the user set it.
+Importing this module loads (or compiles) the kernels for writable C-contiguous float64 arrays
+only, so a call never compiles; other inputs raise ``TypeError`` and are
 converted by the caller (:class:`hom.planner.FingerPlanner`).
 """
 
 from __future__ import annotations
 
-import os
+import numpy as np
 
-from hom.cache import cache_root
-
-if not os.environ.get("NUMBA_CACHE_DIR"):
-    # numba chooses its cache locator when a function is decorated; with no NUMBA_CACHE_DIR
-    # it writes __pycache__ beside this file (the repository, in an editable install).
-    os.environ["NUMBA_CACHE_DIR"] = str(cache_root() / "numba")
-
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
-from numba import njit  # noqa: E402
-
-# The variable is also read when numba is first imported; if it was imported before us, make
-# it read the variable now (decoration below picks the cache dir from numba.config).
-numba.core.config.reload_config()
+from hom.jit import njit, numba  # sets numba's cache dir (the user cache) before decorating
 
 __all__ = ["build_qp", "box_qp", "solve_eq2", "planner_data", "STATUS_OPTIMAL",
            "STATUS_MAX_ITER", "STATUS_NONCONVEX", "STATUS_BAD_SHAPE"]

@@ -10,6 +10,19 @@ Per update (DESIGN "The pipeline"):
 5. The palm's desired pose integrates the commanded palm body twist; stiff implicit PD
    (SAP) tracks it, with gravity feed-forward.
 
+The update is built for speed (benchmarks/bench_controller.py; without contact ~2-3x the
+former numpy loop, e.g. wuji in experiment 1 ~0.4 ms median on the shared 2-core machine):
+each pose is evaluated once per update and the finger bodies' poses and Jacobians come from
+their joint chains in one compiled call (:mod:`hom.sim.finger_chains`, checked against
+Drake); witness points are placed in the world from the bodies' poses (no SceneGraph pose
+look-ups), and for an object of many convex parts only the pairs that bounding spheres do not
+rule out are queried; the per-finger GCF, eq. 1 and eq. 2 are one compiled call and the end
+of the update (θ_ref, τ into the discrete state) another (:mod:`hom.sim.controller_kernels`);
+``C(q, v) - τ_g(q)`` is one inverse-dynamics call; what follows from the command alone (the
+fingers' order, sub-assemblies, planner weights) is kept while the command stays the same.
+What remains is mostly Drake: signed-distance queries, the mass matrix and inverse dynamics,
+and, in contact, the contact surfaces' centres of pressure and the contact estimation.
+
 Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``contact_results``
 (in, the plant's, for the hydroelastic contact surfaces), ``actuation`` (out,
 the plant's full actuation vector), ``palm_desired_state`` (out, for the palm base PD).
@@ -24,29 +37,40 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import QueryObject
 from pydrake.multibody.plant import ContactResults
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import (
+    ForceElementIndex,
+    JacobianWrtVariable,
+    JointIndex,
+    MultibodyForces,
+    UniformGravityFieldElement,
+)
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from hom.commands import Command, Observation, Timeline
 from hom.gcf import SEP, gcf_from_witness
-from hom.planner import FingerPlanner, PlannerWeights, clamp_separation
+from hom.planner import STATUS_OPTIMAL, FingerPlanner, PlannerWeights
+from hom.sim import controller_kernels as kernels
+from hom.sim.finger_chains import FingerChains
 from hom.sim.queries import (
+    WitnessPair,
     finger_contact_patches,
-    min_distance,
     plant_contact_surfaces,
-    witness_pair,
 )
 from hom.sim.scene import SceneInfo, finger_geometries
-from hom.spatial import adjoint, exp_twist, inv_T, log_so3, rpy_from_rotation
+from hom.spatial import exp_twist, inv_T, log_so3, rpy_from_rotation
 from hom.subassembly import (
     equal_pinch_force,
     fingers_in,
+    pinch_axis_W,
     pinch_frame,
+    push_direction,
+    pusher_guidance,
     pusher_object_twist,
     shared_separation,
 )
 
 CONTROL_PERIOD = 0.002
+_KV = JacobianWrtVariable.kV  # (an enum look-up per call costs ~0.3 us)
 
 
 @dataclass(frozen=True)
@@ -77,9 +101,27 @@ class _Finger:
     all_ids: list  # collision geometry of every link the finger moves
     planner: FingerPlanner
     healthy: np.ndarray
+    geom_poses: list = field(default_factory=list)  # X_B1G (4x4) of each of geom_ids
+    spheres: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # bounding, in B1
+    A: np.ndarray = field(default_factory=lambda: np.zeros((6, 0)))  # eq. 2's A, reused
+    b: np.ndarray = field(default_factory=lambda: np.zeros(6))  # eq. 2's b, reused
 
 
-@dataclass
+@dataclass(frozen=True)
+class _Plan:
+    """What the controller derives from a command alone (kept while the command is the same)."""
+
+    cmd: Command
+    active: tuple  # (finger, its command, its planner weights), pinch/tripod, free, pusher
+    pushers: tuple[int, ...]
+    pinch: tuple[int, ...]
+    tripod: tuple[int, ...]
+    free: tuple[int, ...]  # free fingers (the tool-axis observations)
+    guided: tuple[int, ...]  # free and pusher fingers (the pinch observations)
+    palm_moves: bool  # a nonzero palm twist
+
+
+@dataclass(slots=True)
 class StepLog:
     """One controller update's record (per finger arrays keyed by finger number)."""
 
@@ -101,12 +143,42 @@ class StepLog:
     pinch_frame: np.ndarray | None = None  # T_B0M
     object_twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
     object_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
-    solve_s: float = 0.0  # planner solves, all fingers
+    solve_s: float = 0.0  # planner solves (with the GCF and eq. 1 terms), all fingers
     gcf_s: float = 0.0  # GCF computation (witness / contact frames, estimation), all fingers
     update_s: float = 0.0  # the whole controller update
     wall: float = 0.0  # perf_counter at the start of the update
     n_solves: int = 0
     n_polygons: int = 0  # hydroelastic contact polygons between fingers and the object
+
+
+# A pair of convex parts is skipped only if its bound exceeds the best distance by this much
+# (m): far above the distance queries' tolerance.
+_PRUNE_MARGIN = 1e-4
+
+
+def _bounding_sphere(shape, X_BG: np.ndarray) -> np.ndarray:
+    """[center in the body frame, radius] of a sphere containing a collision shape (whose pose
+    in the body is ``X_BG``); radius inf for a shape it does not know."""
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
+
+    c, r = np.zeros(3), np.inf
+    if isinstance(shape, Convex | Mesh):
+        hull = shape.GetConvexHull()  # (scaled) the shape distance queries use
+        V = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+        c = 0.5 * (V.min(axis=0) + V.max(axis=0))
+        r = float(np.linalg.norm(V - c, axis=1).max())
+    elif isinstance(shape, Sphere):
+        r = shape.radius()
+    elif isinstance(shape, Capsule):
+        r = shape.radius() + 0.5 * shape.length()
+    elif isinstance(shape, Cylinder):
+        r = float(np.hypot(shape.radius(), 0.5 * shape.length()))
+    elif isinstance(shape, Box):
+        r = 0.5 * float(np.linalg.norm(shape.size()))
+    elif isinstance(shape, Ellipsoid):
+        r = max(shape.a(), shape.b(), shape.c())
+    r = r * (1.0 + 1e-6) + 1e-6  # rounding of the hull and the transform
+    return np.array([*(X_BG[:3, :3] @ c + X_BG[:3, 3]), r])
 
 
 class HomController(LeafSystem):
@@ -163,6 +235,7 @@ class HomController(LeafSystem):
                                       self.weights),
                 healthy=healthy_all[hp]))
         self._weights_cache: dict[tuple[str, ...], PlannerWeights] = {}
+        self._setup_fast_paths()
         self.q_start = np.asarray(q_start, float)
         self.T_W_palm0 = scene.T_W_palm0.GetAsMatrix4()
 
@@ -193,6 +266,66 @@ class HomController(LeafSystem):
         self.pinch_frame: np.ndarray | None = None  # T_B0M while a pinch holds a pusher
         self.pinch_R_PM0 = np.eye(3)
         self.pusher_finger: int | None = None
+        self._plan_cache: _Plan | None = None
+        self._palm_q_cache: tuple[np.ndarray, np.ndarray] | None = None  # (T_palm_des, coords)
+        self._poses: dict[int, np.ndarray] = {}  # finger body poses of the current update
+
+    def _setup_fast_paths(self) -> None:
+        """Constants of the update: geometry poses in their bodies, index forms, dynamics."""
+        plant, scene = self.plant, self.scene
+        inspector = scene.scene_graph.model_inspector()
+        ctx0 = plant.CreateDefaultContext()
+
+        def pose_in(body, gid) -> np.ndarray:
+            # X_BG = X_BF X_FG, F the body the geometry is registered to (welded to B).
+            F = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            X_BF = plant.CalcRelativeTransform(ctx0, body.body_frame(), F.body_frame())
+            return np.ascontiguousarray(
+                X_BF.multiply(inspector.GetPoseInFrame(gid)).GetAsMatrix4())
+
+        for f in self.fingers:
+            f.geom_poses = [pose_in(f.body, g) for g in f.geom_ids]
+            f.spheres = np.array([_bounding_sphere(inspector.GetShape(g), X)
+                                  for g, X in zip(f.geom_ids, f.geom_poses, strict=True)])
+            f.v_idx = np.ascontiguousarray(f.v_idx, dtype=np.int64)
+            f.A = np.zeros((6, len(f.v_idx)))
+            f.axis_B = np.ascontiguousarray(f.axis_B, dtype=float)
+            f.hand_pos = np.ascontiguousarray(f.hand_pos, dtype=np.int64)
+            f.healthy = np.ascontiguousarray(f.healthy, dtype=float)
+        self._obj_geoms = [(o, pose_in(self.obj_body, o)) for o in self.obj_id]
+        # An object of several convex parts: skip the pairs that cannot be the closest.
+        self._obj_spheres = np.array([_bounding_sphere(inspector.GetShape(o), X)
+                                      for o, X in self._obj_geoms]).reshape(-1, 4)
+        self._prune = len(self._obj_geoms) > 1
+        self._palm_body = scene.palm_body
+        # The finger bodies' poses and Jacobians from their joint chains (checked against
+        # Drake here; a finger whose chain is not revolute joints keeps Drake's calls).
+        self._chains = FingerChains(plant, self._palm_body, [f.body for f in self.fingers])
+        self._chain: tuple[np.ndarray, np.ndarray] | None = None  # (X_WB, J) this update
+        self._X_WP = np.eye(4)
+        self._q = np.zeros(self.nq)
+        self._world = plant.world_frame()
+        self._z3 = np.zeros(3)
+        self._order = {"pinch": 0, "tripod": 0, "free": 1, "pusher": 2}
+        as_idx = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+        self._hv_idx = as_idx(self.hand_v)
+        self._hand_act = as_idx(scene.hand_actuator_idx)
+        self._palm_act = as_idx(scene.palm_actuator_idx)
+        self._palm_v = as_idx(scene.palm_v_idx)
+        self._zeros_h = np.zeros(len(self.hand_v))
+        self._zeros6 = np.zeros(6)
+        self.lower = np.ascontiguousarray(self.lower, dtype=float)
+        self.upper = np.ascontiguousarray(self.upper, dtype=float)
+        # C(q, v) v - tau_g(q) is inverse dynamics at zero acceleration with the force
+        # elements' forces, if those are gravity alone and no joint is damped (damping would
+        # enter the force elements' contribution); else the bias term minus gravity.
+        elements = [plant.get_force_element(ForceElementIndex(i))
+                    for i in range(plant.num_force_elements())]
+        damped = any(np.any(np.asarray(plant.get_joint(JointIndex(i)).default_damping_vector()))
+                     for i in range(plant.num_joints()))
+        gravity_only = all(isinstance(e, UniformGravityFieldElement) for e in elements)
+        self._forces = MultibodyForces(plant) if gravity_only and not damped else None
+        self._vdot0 = np.zeros(self.nv)
 
     # ------------------------------------------------------------------ outputs
     def _out_tau(self, context, output: BasicVector) -> None:
@@ -213,34 +346,151 @@ class HomController(LeafSystem):
         r, p, y = rpy_from_rotation(T_rel[:3, :3])
         return np.array([*T_rel[:3, 3], y, p, r])
 
-    def _contact_gcf(self, f: _Finger, patch, w, X_WB1, X_WO, axis_W):
-        """GCFs in contact (Methods B): from the centre of pressure of the contact surface.
+    def _contact_points(self, f: _Finger, patch, X_WB1, X_WO):
+        """The GCF origins and normal in contact (Methods B): ``(p1, p0, n1)``, world frame.
 
-        The origins are the points of each body's surface closest to the CoP, the normals
-        point from the CoP to them; at (near) zero penetration, the surface normal.
+        From the centre of pressure of the contact surface: the origins are the points of each
+        body's surface closest to the CoP, the normal points from the CoP to the finger's; at
+        (near) zero penetration, the surface normal. Without surface structures, the CoP and
+        the contact surface's mean normal.
         """
         cop = patch.cop_W
         if self.surfaces is None:
-            # Without surface structures: the CoP and the contact surface's mean normal.
-            n1 = -patch.normal_W
-            gcf = gcf_from_witness(cop, cop, n1, axis_W, X_WB1, X_WO, w.distance, in_contact=True)
-            return gcf, cop, cop, n1
+            return cop, cop, -patch.normal_W
         p1, p0 = self.surfaces.closest_points(f.number, cop, X_WB1, X_WO)
         d1 = p1 - cop
         n1 = d1 / np.linalg.norm(d1) if np.linalg.norm(d1) > 1e-5 else -patch.normal_W
         if n1 @ -patch.normal_W < 0.0:  # numerical edge: keep the finger's normal inward
             n1 = -patch.normal_W
-        gcf = gcf_from_witness(p1, p0, n1, axis_W, X_WB1, X_WO, w.distance, in_contact=True)
-        return gcf, p1, p0, n1
+        return p1, p0, n1
+
+    def _chain_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
+        """All fingers' ``(X_WB1, J^b_PB1)`` from their chains, computed once per update."""
+        if self._chain is None:
+            self._chain = self._chains.compute(self._X_WP, self._q)
+        return self._chain
+
+    def _body_pose(self, f: _Finger) -> np.ndarray:
+        """``X_WB1`` (4x4) of finger ``f``'s body, evaluated once per update."""
+        X = self._poses.get(f.number)
+        if X is None:
+            if self._chains.exact[f.number - 1]:
+                X = self._chain_kinematics()[0][f.number - 1]
+            else:
+                X = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).GetAsMatrix4()
+            self._poses[f.number] = X
+        return X
+
+    def _body_jacobian(self, f: _Finger) -> np.ndarray:
+        """``J^b_PB1`` (6, nv): finger ``f``'s body twist relative to the palm, in its frame."""
+        if self._chains.exact[f.number - 1]:
+            return self._chain_kinematics()[1][f.number - 1]
+        return self.plant.CalcJacobianSpatialVelocity(self.ctx, _KV, f.frame, self._z3,
+                                                      self.palm_frame, f.frame)
+
+    def _witness(self, query, k: int, X_WO: np.ndarray, distances: dict) -> WitnessPair:
+        """Finger ``k``'s witness pair (:func:`hom.sim.queries.witness_pair`, Methods B).
+
+        The closest of the finger's geometries and the object's parts; its points are placed
+        in the world from the bodies' poses. Each geometry's smallest distance goes into
+        ``distances`` (for the clearance of a watched finger).
+        """
+        f = self.fingers[k - 1]
+        if self._prune:
+            best, d_best, pair = self._closest_pruned(query, f, X_WO, distances)
+        else:
+            best = None
+            d_best = 0.0
+            for g, X_BG in zip(f.geom_ids, f.geom_poses, strict=True):
+                d_g = np.inf
+                for o, X_OG in self._obj_geoms:
+                    r = query.ComputeSignedDistancePairClosestPoints(g, o)
+                    d = r.distance
+                    if d < d_g:
+                        d_g = d
+                    if best is None or d < d_best:
+                        best, d_best, pair = r, d, (g, X_BG, X_OG)
+                distances[g] = d_g
+        g, X_BG, X_OG = pair
+        out = np.empty((3, 3))  # rows p_W1, p_W0, n_W
+        p1, p0, n = out
+        kernels.witness_points(self._body_pose(f), X_BG, X_WO, X_OG, best.p_ACa, best.p_BCb,
+                               best.nhat_BA_W, best.id_A == g, p1, p0, n)
+        return WitnessPair(float(d_best), p1, p0, n)
+
+    def _closest_pruned(self, query, f: _Finger, X_WO: np.ndarray, distances: dict):
+        """The closest pair of finger ``f``'s geometries and the object's parts, skipping the
+        pairs whose bounding spheres are farther apart than the best distance found.
+
+        Pairs are queried in the order of their lower bounds (:func:`pair_bounds`); once a
+        bound exceeds ``max(0, best + margin)`` no later pair can be closer. Among equal
+        distances the first pair in the unpruned order wins, as in
+        :func:`hom.sim.queries.witness_pair`. ``distances`` gets each queried geometry's
+        smallest distance over the parts queried (the finger's minimum is exact).
+        """
+        n0 = len(self._obj_geoms)
+        n = len(f.geom_ids) * n0
+        lb, order = np.empty(n), np.empty(n, dtype=np.int64)
+        kernels.pair_bounds(self._body_pose(f), f.spheres, X_WO, self._obj_spheres, lb, order)
+        best, d_best, i_best = None, 0.0, -1
+        for i in order.tolist():
+            if best is not None and lb[i] > max(0.0, d_best + _PRUNE_MARGIN):
+                break
+            a, j = divmod(i, n0)
+            g, o = f.geom_ids[a], self._obj_geoms[j][0]
+            r = query.ComputeSignedDistancePairClosestPoints(g, o)
+            d = r.distance
+            if d < distances.get(g, np.inf):
+                distances[g] = d
+            if best is None or d < d_best or (d == d_best and i < i_best):
+                best, d_best, i_best = r, d, i
+        a, j = divmod(i_best, n0)
+        return best, d_best, (f.geom_ids[a], f.geom_poses[a], self._obj_geoms[j][1])
+
+    def _clearance(self, query, k: int, distances: dict) -> float:
+        """The smallest signed distance of any link finger ``k`` moves to the object (any part);
+        the distances its witness pair computed this update are reused."""
+        d = np.inf
+        for g in self.fingers[k - 1].all_ids:
+            dg = distances.get(g)
+            if dg is not None:
+                if dg < d:
+                    d = dg
+                continue
+            for o in self.obj_id:
+                dg = query.ComputeSignedDistancePairClosestPoints(g, o).distance
+                if dg < d:
+                    d = dg
+        return float(d)
 
     def _jac_point(self, f: _Finger, p_W: np.ndarray) -> np.ndarray:
         """Translational Jacobian (world) of a point fixed to the finger body, finger columns."""
-        X_BW = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).inverse()
-        p_B = X_BW.multiply(p_W)
+        X = self._body_pose(f)
+        p_B = X[:3, :3].T @ (p_W - X[:3, 3])
         Jv = self.plant.CalcJacobianTranslationalVelocity(
-            self.ctx, JacobianWrtVariable.kV, f.frame, p_B, self.plant.world_frame(),
-            self.plant.world_frame())
+            self.ctx, _KV, f.frame, p_B, self._world, self._world)
         return Jv[:, f.v_idx]
+
+    def _plan(self, cmd: Command) -> _Plan:
+        """The fingers to update in order (pinch/tripod, free, pusher), their weights, the
+        sub-assemblies: derived once per command object (commands are immutable)."""
+        plan = self._plan_cache
+        if plan is not None and plan.cmd is cmd:
+            return plan
+        order = self._order
+        fcs = [(f, cmd.finger(f.number)) for f in self.fingers]
+        active = sorted(((f, fc) for f, fc in fcs if fc.mode != "hold"),
+                        key=lambda p: order[p[1].mode])
+        plan = _Plan(
+            cmd=cmd,
+            active=tuple((f, fc, self.weights_for(fc.zero_weights)) for f, fc in active),
+            pushers=tuple(fingers_in(cmd, "pusher")), pinch=tuple(fingers_in(cmd, "pinch")),
+            tripod=tuple(fingers_in(cmd, "tripod")),
+            free=tuple(k for k, fc in cmd.fingers.items() if fc.mode == "free"),
+            guided=tuple(k for k, fc in cmd.fingers.items() if fc.mode in ("free", "pusher")),
+            palm_moves=bool(np.any(cmd.palm_twist)))
+        self._plan_cache = plan
+        return plan
 
     def _impedance(self, imp, forces) -> np.ndarray:
         """Joint torques of the impedance controller: force ``F`` at ``C1`` along its normal.
@@ -287,7 +537,7 @@ class HomController(LeafSystem):
             self.pusher_finger = f.number
         return pusher_object_twist(self.pinch_frame, cmd.s)
 
-    def _pinch_observations(self, T_PB0, witness, X_WO) -> dict:
+    def _pinch_observations(self, T_PB0, witness, X_WO, X_WP, plan: _Plan) -> dict:
         """Events of a pin-pusher: the rotation about the pinch axis, where the pusher is.
 
         ``pinch_angle`` (rad, about M's x since M was set) and ``pusher_side`` (the pusher's
@@ -297,10 +547,7 @@ class HomController(LeafSystem):
         as ``{key}_{k}``: ``along`` (n . x_M), ``facing``, ``below``, ``side``,
         ``to_push_y/z``, ``down_y/z``. Costs one 3x3 frame per such finger.
         """
-        from hom.subassembly import pinch_axis_W, push_direction, pusher_guidance
-
         out: dict = {}
-        cmd = self.commanded
         if self.pinch_frame is not None:
             R_PM = T_PB0[:3, :3] @ self.pinch_frame[:3, :3]
             out["pinch_angle"] = float(log_so3(self.pinch_R_PM0.T @ R_PM)[0])
@@ -314,15 +561,17 @@ class HomController(LeafSystem):
             z_O, up = X_WO[:3, 2], np.array([0.0, 0.0, 1.0])
             out["tilt_about_pinch"] = float(np.arctan2(np.cross(up, z_O) @ x, up @ z_O))
         else:
-            pair = fingers_in(cmd, "pinch")
+            pair = plan.pinch
             if len(pair) < 2:
                 return out
-            x, o = pinch_axis_W(witness[pair[0]].p_W0, witness[pair[1]].p_W0)
-        others = [k for k, fc in cmd.fingers.items() if fc.mode in ("free", "pusher")]
+            try:
+                x, o = pinch_axis_W(witness[pair[0]].p_W0, witness[pair[1]].p_W0)
+            except ValueError:  # both fingers nearest one point (e.g. the object fell)
+                return out
+        others = plan.guided
         if not others:
             return out
         axis = X_WO[:3, 2] if (o - X_WO[:3, 3]) @ X_WO[:3, 2] >= 0.0 else -X_WO[:3, 2]
-        X_WP = X_WO @ inv_T(T_PB0)
         try:
             d = push_direction(x, axis, X_WO[:3, 3] - X_WP[:3, 3])
         except ValueError:
@@ -330,12 +579,12 @@ class HomController(LeafSystem):
         for k in others:
             f = self.fingers[k - 1]
             wk = witness[k]
-            R_WB1 = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).rotation().matrix()
+            R_WB1 = self._body_pose(f)[:3, :3]
             g = pusher_guidance(x, o, axis, d, wk.p_W0, wk.n_W, R_WB1 @ f.axis_B)
             out.update({f"{key}_{k}": val for key, val in g.items()})
         return out
 
-    def _tool_axis_observations(self, witness, X_WO) -> dict:
+    def _tool_axis_observations(self, witness, X_WO, plan: _Plan) -> dict:
         """Where free fingers are around the object's long axis ``z_O`` (Results D, retract).
 
         Per free finger ``k``: ``azimuth_k`` (rad), the angle of its witness point on the
@@ -347,19 +596,19 @@ class HomController(LeafSystem):
         from hom.gcf import frame_from_normal
 
         out: dict = {}
+        if not plan.free:
+            return out
         z, o = X_WO[:3, 2], X_WO[:3, 3]
         ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = ref - z * (ref @ z)
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(z, e1)
-        for k, fc in self.commanded.fingers.items():
-            if fc.mode != "free":
-                continue
+        for k in plan.free:
             f = self.fingers[k - 1]
             wk = witness[k]
             r = wk.p_W0 - o
             out[f"azimuth_{k}"] = float(np.arctan2(r @ e2, r @ e1))
-            R_WB1 = self.plant.EvalBodyPoseInWorld(self.ctx, f.body).rotation().matrix()
+            R_WB1 = self._body_pose(f)[:3, :3]
             R = frame_from_normal(wk.n_W, R_WB1 @ f.axis_B)
             t = np.cross(z, -wk.n_W)  # -n: the outward normal of the object at the witness
             t_norm = np.linalg.norm(t)
@@ -376,192 +625,250 @@ class HomController(LeafSystem):
         x = self.state_port.Eval(context)
         query = self.query_port.Eval(context)
         plant, ctx = self.plant, self.ctx
-        plant.SetPositionsAndVelocities(ctx, x)
+        X_WP, X_WO = self._set_state(x)
         q, v = x[: self.nq], x[self.nq:]
+        sl = self._sl
         xd = discrete_state.get_mutable_vector(self._xd).get_mutable_value()
-        theta_ref = xd[self._sl["theta"]].copy()
-        u_ref = np.zeros_like(theta_ref)
+        theta_ref = xd[sl["theta"]].copy()
+        u_ref = np.zeros(theta_ref.shape[0])
         theta = q[self.hand_q]
 
-        X_WP = plant.EvalBodyPoseInWorld(ctx, self.scene.palm_body).GetAsMatrix4()
-        X_WO = plant.EvalBodyPoseInWorld(ctx, self.obj_body).GetAsMatrix4()
-        T_PW = inv_T(X_WP)
-        T_PB0 = T_PW @ X_WO
-        J0 = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self.obj_frame,
-                                               np.zeros(3), self.palm_frame, self.obj_frame)
+        T_PB0 = np.empty((4, 4))
+        kernels.relative_pose(X_WP, X_WO, T_PB0)
+        J0 = plant.CalcJacobianSpatialVelocity(ctx, _KV, self.obj_frame, self._z3,
+                                               self.palm_frame, self.obj_frame)
         V_PB0 = J0 @ v
 
         # Witness pairs are computed on demand: for commanded fingers, and for the fingers a
         # phase condition asks about.
-        witness = _LazyWitness(query, self.fingers, self.obj_id)
-        extra = self._pinch_observations(T_PB0, witness, X_WO)
+        witness = _LazyWitness(self, query, X_WO)
+        plan = self._plan(self.commanded)  # the observations of the command in force
+        extra = self._pinch_observations(T_PB0, witness, X_WO, X_WP, plan)
         if self.observe_tool_axis:
-            extra.update(self._tool_axis_observations(witness, X_WO))
+            extra.update(self._tool_axis_observations(witness, X_WO, plan))
         obs_fn = lambda tp: Observation(  # noqa: E731
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
             object_height=float(X_WO[2, 3]), extra=extra, object_pose=X_WO, palm_pose=X_WP)
         cmd = self.timeline.update(obs_fn, t)
         self.commanded = cmd
+        plan = self._plan(cmd)
 
-        rec = StepLog(t=t, phase=self.timeline.phase.name, q=q.copy(), v=v.copy(),
-                      theta_ref=theta_ref, u_ref=u_ref, object_twist=V_PB0.copy(),
-                      object_pose=X_WO, wall=t_wall)
-        order = {"pinch": 0, "tripod": 0, "free": 1, "pusher": 2}
-        active = sorted((f for f in self.fingers if cmd.finger(f.number).mode != "hold"),
-                        key=lambda f: order[cmd.finger(f.number).mode])
-        pushers = fingers_in(cmd, "pusher")
-        if not pushers and not fingers_in(cmd, "pinch"):
+        # (q, v: views of the state's fresh copy x; V_PB0 is not written after this)
+        rec = StepLog(t=t, phase=self.timeline.phase.name, q=q, v=v, theta_ref=theta_ref,
+                      u_ref=u_ref, object_twist=V_PB0, object_pose=X_WO, wall=t_wall)
+        active = plan.active
+        pushers = plan.pushers
+        if not pushers and not plan.pinch:
             self.pinch_frame = None
         contact_points: dict[int, np.ndarray] = {}
         # Hydroelastic contact patches, only when a commanded finger is near the object.
         patches = {}
         tg = time.perf_counter()
-        if any(witness[f.number].distance < self.gains.contact_query_distance for f in active):
+        near = self.gains.contact_query_distance
+        if any(witness[f.number].distance < near for f, _, _ in active):
             surfaces = plant_contact_surfaces(self.contact_port.Eval(context))
             patches = finger_contact_patches(
-                surfaces, {f.number: set(f.geom_ids) for f in active}, self.obj_id)
+                surfaces, {f.number: set(f.geom_ids) for f, _, _ in active}, self.obj_id)
+            rec.n_polygons = sum(p.n_faces for p in patches.values())
         rec.gcf_s = time.perf_counter() - tg
-        pinch = fingers_in(cmd, "pinch")
-        v_sep_shared = shared_separation(cmd, "pinch")
+        v_sep_shared = shared_separation(cmd, "pinch") if plan.pinch else None
         t_solve = 0.0
         imp: dict[int, tuple[float, np.ndarray]] = {}  # finger -> (force, J_C1^T n)
-        rec.n_polygons = sum(p.n_faces for p in patches.values())
-        for f in active:
-            fc = cmd.finger(f.number)
+        est = self.surfaces
+        antiwindup = self.gains.antiwindup_distance
+        for f, fc, weights in active:
+            k = f.number
             tg = time.perf_counter()
-            w = witness[f.number]
-            rec.distance[f.number] = w.distance
-            X_WB1 = plant.EvalBodyPoseInWorld(ctx, f.body).GetAsMatrix4()
-            axis_W = X_WB1[:3, :3] @ f.axis_B
-            patch = patches.get(f.number)
+            w = witness[k]
+            rec.distance[k] = w.distance
+            X_WB1 = self._body_pose(f)
+            patch = patches.get(k)
             in_contact = patch is not None
-            est = self.surfaces
             if in_contact:
-                gcf, p1, p0, n_W = self._contact_gcf(f, patch, w, X_WB1, X_WO, axis_W)
-                p_act_W = p1
+                p1, p0, n1 = self._contact_points(f, patch, X_WB1, X_WO)
+                p_act_W, n_W = p1, n1
                 if est is not None:
-                    if not est.active(f.number):
-                        est.start(f.number, p1, p0, X_WB1, X_WO, axis_W)
+                    if not est.active(k):
+                        est.start(k, p1, p0, X_WB1, X_WO, X_WB1[:3, :3] @ f.axis_B)
                     vr = fc.v_ref
-                    p_act_W, n_W, _ = est.step(f.number, vr[1:3], vr[4:6], p1, p0, X_WB1, X_WO,
+                    p_act_W, n_W, _ = est.step(k, vr[1:3], vr[4:6], p1, p0, X_WB1, X_WO,
                                                CONTROL_PERIOD)
-                    rec.action_point[f.number] = p_act_W
+                    rec.action_point[k] = p_act_W
             else:
-                gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, axis_W, X_WB1, X_WO, w.distance)
+                p1, n1 = w.p_W1, w.n_W
                 p_act_W, n_W = w.p_W1, w.n_W
                 if est is not None:
-                    est.stop(f.number)
-            rec.contact[f.number] = in_contact
-            rec.normal[f.number] = n_W
-            contact_points[f.number] = p_act_W
+                    est.stop(k)
+            rec.contact[k] = in_contact
+            rec.normal[k] = n_W
+            contact_points[k] = p_act_W
             rec.gcf_s += time.perf_counter() - tg
-            T_PB1 = T_PW @ X_WB1
-            T_L1B1 = gcf.T_L1B1
-            T_L1B0 = gcf.T_L1B0(T_PB1, T_PB0)
-            J1 = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, f.frame,
-                                                   np.zeros(3), self.palm_frame, f.frame)
-            Ad1 = adjoint(T_L1B1)
-            Ad0 = adjoint(T_L1B0)
-            A = Ad1 @ J1[:, f.v_idx]
+            J1 = self._body_jacobian(f)
             V0_ref = cmd.object_twist
             if fc.mode == "pusher":
                 V0_ref = self._pusher_twist(f, cmd, contact_points, w, T_PB0, X_WO)
             elif pushers and fc.mode == "pinch" and cmd.s != 0.0:
                 V0_ref = np.zeros(6)  # the pinch holds while the pusher turns the object
-            b = -Ad0 @ V0_ref
-            v_ref = fc.v_ref
+            v_ref = fc.v_ref.copy()
             if fc.mode == "pinch" and v_sep_shared is not None:
-                v_ref = v_ref.copy()
                 v_ref[SEP] = v_sep_shared
             if fc.force > 0.0:
                 # Under a force command the normal direction belongs to the impedance
                 # controller.
-                v_ref = v_ref.copy()
                 v_ref[SEP] = 0.0
-            else:
-                # Anti-windup: no approach within the clamp distance (and none in contact);
-                # backing off stays allowed.
-                v_ref = clamp_separation(v_ref, w.distance, self.gains.antiwindup_distance)
+            elif w.distance < antiwindup and v_ref[SEP] > 0.0:
+                # Anti-windup (hom.planner.clamp_separation): no approach within the clamp
+                # distance (and none in contact); backing off stays allowed.
+                v_ref[SEP] = 0.0
+            # The GCF L1, eq. 1 (eq. 2's A, b and the measured V^b_L0L1) and eq. 2's u_ref,
+            # in one compiled call.
             ts = time.perf_counter()
-            u = f.planner.solve(A, b, v_ref, theta[f.hand_pos], f.healthy,
-                                self.weights_for(fc.zero_weights))
+            v_meas = np.empty(6)
+            status = kernels.finger_step(X_WB1, X_WO, p1, n1, f.axis_B, J1, f.v_idx, v, V_PB0,
+                                         V0_ref, v_ref, theta, f.hand_pos, f.healthy,
+                                         f.planner.kernel_data(weights), f.A, f.b, v_meas,
+                                         u_ref)
+            if status != STATUS_OPTIMAL:
+                if status == kernels.STATUS_GCF_FAILED:
+                    # a zero normal: the GCF's own error (or a shape mismatch)
+                    gcf_from_witness(p1, p1, n1, X_WB1[:3, :3] @ f.axis_B, X_WB1, X_WO,
+                                     w.distance)
+                    raise ValueError(f"finger {k}: GCF terms failed (shapes of J1 {J1.shape},"
+                                     f" v {v.shape}, v_idx {f.v_idx})")
+                # the active set did not finish: the planner's fallback (DAQP) on the same QP
+                u_ref[f.hand_pos] = f.planner.solve(f.A, f.b, v_ref, theta[f.hand_pos],
+                                                    f.healthy, weights)
             t_solve += time.perf_counter() - ts
             rec.n_solves += 1
-            u_ref[f.hand_pos] = u
-            rec.v_ref[f.number] = v_ref
-            rec.v_meas[f.number] = Ad1 @ (J1 @ v) - Ad0 @ V_PB0
-            rec.object_ref[f.number] = V0_ref
+            rec.v_ref[k] = v_ref
+            rec.v_meas[k] = v_meas
+            rec.object_ref[k] = V0_ref
             if fc.force > 0.0 and w.distance < self.gains.impedance_engage_distance:
                 pen = max(0.0, -w.distance)
                 F = self.gains.k_impedance * max(0.0, fc.force - pen)
-                imp[f.number] = (F, self._jac_point(f, p_act_W).T @ n_W)
+                imp[k] = (F, self._jac_point(f, p_act_W).T @ n_W)
         for k in self.watch:
-            rec.clearance[k] = min_distance(query, self.fingers[k - 1].all_ids, self.obj_id)
-        forces = equal_pinch_force({k: v_[0] for k, v_ in imp.items()}, pinch)
-        forces = equal_pinch_force(forces, fingers_in(cmd, "tripod"))
+            rec.clearance[k] = self._clearance(query, k, witness.pair_distances)
+        if imp:
+            forces = equal_pinch_force({k: v_[0] for k, v_ in imp.items()}, list(plan.pinch))
+            forces = equal_pinch_force(forces, list(plan.tripod))
+        else:
+            forces = {}
         rec.force = forces
         rec.pinch_frame = None if self.pinch_frame is None else self.pinch_frame.copy()
 
-        theta_ref = np.clip(theta_ref + CONTROL_PERIOD * u_ref, self.lower, self.upper)
-        # Pinch and tripod fingers regulate their normal force; a pusher drives the object
-        # kinematically (eq. 3) with the impedance force on top.
-        self._release_normal({k: v_ for k, v_ in imp.items()
-                              if cmd.finger(k).mode in ("pinch", "tripod")}, theta, theta_ref)
+        theta_ref_new = np.empty_like(theta_ref)
+        kernels.integrate_reference(theta_ref, u_ref, CONTROL_PERIOD, self.lower, self.upper,
+                                    theta_ref_new)
+        theta_ref = theta_ref_new
+        tau_extra = self._zeros_h
+        if imp:
+            # Pinch and tripod fingers regulate their normal force; a pusher drives the object
+            # kinematically (eq. 3) with the impedance force on top.
+            self._release_normal({k: v_ for k, v_ in imp.items()
+                                  if cmd.finger(k).mode in ("pinch", "tripod")}, theta,
+                                 theta_ref)
+            tau_extra = self._impedance(imp, forces)
         # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
         M = plant.CalcMassMatrix(ctx)
-        Cv = plant.CalcBiasTerm(ctx)
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)
-        hv = self.hand_v
-        a_des = self.gains.kp * (theta_ref - theta) + self.gains.kd * (u_ref - v[hv])
-        tau = np.zeros(self.n_act)
-        tau_hand = M[np.ix_(hv, hv)] @ a_des + Cv[hv] - tau_g[hv]
-        tau_hand += self._impedance(imp, forces)
-        tau[self.scene.hand_actuator_idx] = tau_hand
-        pv = self.scene.palm_v_idx
-        tau[self.scene.palm_actuator_idx] = Cv[pv] - tau_g[pv]
-
+        if self._forces is not None:  # C(q, v) v - tau_g(q) in one call
+            plant.CalcForceElementsContribution(ctx, self._forces)
+            Cg = plant.CalcInverseDynamics(ctx, self._vdot0, self._forces)
+        else:
+            Cg = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
         # Palm: integrate the commanded body twist into the desired pose.
-        palm_q_old = self._palm_coordinates(self.T_palm_des)
-        self.T_palm_des = self.T_palm_des @ exp_twist(cmd.palm_twist * CONTROL_PERIOD)
-        palm_q = self._palm_coordinates(self.T_palm_des)
-        palm_v = (palm_q - palm_q_old) / CONTROL_PERIOD
-
-        xd[self._sl["theta"]] = theta_ref
-        xd[self._sl["u"]] = u_ref
-        xd[self._sl["tau"]] = tau
-        xd[self._sl["palm_q"]] = palm_q
-        xd[self._sl["palm_v"]] = palm_v
+        palm_q_old = self._palm_q()
+        if plan.palm_moves:  # (a zero twist leaves the pose as it is: exp(0) = I)
+            self.T_palm_des = self.T_palm_des @ exp_twist(cmd.palm_twist * CONTROL_PERIOD)
+            palm_q = self._palm_q()
+            palm_v = (palm_q - palm_q_old) / CONTROL_PERIOD
+        else:
+            palm_q, palm_v = palm_q_old, self._zeros6
+        if not kernels.joint_torques(M, Cg, theta_ref, theta, u_ref, v, self._hv_idx,
+                                     self.gains.kp, self.gains.kd, tau_extra, self._hand_act,
+                                     self._palm_act, self._palm_v, palm_q, palm_v, xd):
+            raise ValueError(f"controller state sizes do not fit: xd {xd.shape}, "
+                             f"{len(self._hv_idx)} hand joints, {self.n_act} actuators")
         rec.theta_ref, rec.u_ref = theta_ref, u_ref
         rec.solve_s = t_solve
         rec.update_s = time.perf_counter() - t_wall
         self.log.append(rec)
         return EventStatus.Succeeded()
 
+    def _set_state(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The dynamics model at the plant state ``x``: forget the last update's poses;
+        return the palm's and the object's world poses ``X_WP``, ``X_WO``."""
+        plant, ctx = self.plant, self.ctx
+        plant.SetPositionsAndVelocities(ctx, x)
+        self._poses = {}
+        self._chain = None
+        X_WP = plant.EvalBodyPoseInWorld(ctx, self._palm_body).GetAsMatrix4()
+        X_WO = plant.EvalBodyPoseInWorld(ctx, self.obj_body).GetAsMatrix4()
+        self._X_WP, self._q = X_WP, x[: self.nq]  # the finger chains' inputs
+        return X_WP, X_WO
+
+    def _palm_q(self) -> np.ndarray:
+        """The palm coordinates of ``T_palm_des``, computed once per desired pose."""
+        c = self._palm_q_cache
+        if c is None or c[0] is not self.T_palm_des:
+            c = self._palm_q_cache = (self.T_palm_des, self._palm_coordinates(self.T_palm_des))
+        return c[1]
 
 
 class _LazyWitness:
     """Witness pairs per finger number, each computed at most once per update."""
 
-    def __init__(self, query, fingers: list[_Finger], obj_id):
-        self.query, self.fingers, self.obj_id = query, fingers, obj_id
-        self._cache: dict = {}
-        self.distances = _View(self, lambda w: w.distance)
-        self.contacts = _View(self, lambda w: w.distance <= 0.0)
+    __slots__ = ("ctrl", "query", "X_WO", "_cache", "pair_distances", "distances", "contacts")
 
-    def __getitem__(self, k: int):
-        if k not in self._cache:
-            self._cache[k] = witness_pair(self.query, self.fingers[k - 1].geom_ids, self.obj_id)
-        return self._cache[k]
+    def __init__(self, ctrl: HomController, query, X_WO: np.ndarray):
+        self.ctrl, self.query, self.X_WO = ctrl, query, X_WO
+        self._cache: dict[int, WitnessPair] = {}
+        self.pair_distances: dict = {}  # geometry id -> its distance to the object
+        self.distances = _Distances(self)
+        self.contacts = _Contacts(self)
+
+    def __getitem__(self, k: int) -> WitnessPair:
+        w = self._cache.get(k)
+        if w is None:
+            w = self._cache[k] = self.ctrl._witness(self.query, k, self.X_WO,
+                                                    self.pair_distances)
+        return w
+
+    def __len__(self) -> int:
+        return len(self.ctrl.fingers)
 
 
 class _View:
     """A read-only mapping finger number -> some property of its witness pair."""
 
-    def __init__(self, lazy: _LazyWitness, fn):
-        self.lazy, self.fn = lazy, fn
+    __slots__ = ("lazy",)
+
+    def __init__(self, lazy: _LazyWitness):
+        self.lazy = lazy
+
+    def _value(self, w: WitnessPair):
+        raise NotImplementedError
 
     def __getitem__(self, k: int):
-        return self.fn(self.lazy[k])
+        return self._value(self.lazy[k])
 
     def get(self, k: int, default=None):
-        return self[k] if 1 <= k <= len(self.lazy.fingers) else default
+        return self[k] if 1 <= k <= len(self.lazy) else default
+
+
+class _Distances(_View):
+    """Finger number -> signed distance to the object (m)."""
+
+    __slots__ = ()
+
+    def _value(self, w: WitnessPair) -> float:
+        return w.distance
+
+
+class _Contacts(_View):
+    """Finger number -> in contact (signed distance <= 0)."""
+
+    __slots__ = ()
+
+    def _value(self, w: WitnessPair) -> bool:
+        return w.distance <= 0.0

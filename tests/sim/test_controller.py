@@ -1,0 +1,228 @@
+"""HomController's update against the formulas it was restructured from (one update, open loop).
+
+A closed-loop comparison of two implementations diverges whatever they do (the simulation
+amplifies a 1e-15 change of u_ref to 1e-9 in ~20 updates while the pinch closes), so the
+update is checked on one state: the same witness pairs as hom.sim.queries, the GCF and eq. 1
+terms from the 6x6 adjoints, eq. 2 by the planner, the torques from M, C and tau_g.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from hom.commands import Command, FingerCommand, Phase, Timeline
+from hom.experiments import free_motion
+from hom.gcf import SEP, gcf_from_witness
+from hom.hands.search import load_hand
+from hom.sim import controller_kernels
+from hom.sim.controller import CONTROL_PERIOD
+from hom.sim.queries import min_distance, witness_pair
+from hom.sim.runner import advance, build_run
+from hom.spatial import adjoint, exp_twist, inv_T
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """custom_a in experiment 1, finger 2 free and watched, 0.36 s in (past the settle)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOM_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "hom-cache"))
+        r = build_run(load_hand("custom_a"), free_motion.timeline(), watch_fingers=(2,))
+        advance(r, 0.36, progress=False)
+    yield r
+    r.close()
+
+
+def _frozen(r):
+    """The controller, its context and a copy of its discrete state, plant context set."""
+    c = r.controller
+    cctx = c.GetMyContextFromRoot(r.simulator.get_context())
+    x = c.state_port.Eval(cctx)
+    c._set_state(x)
+    return c, cctx, cctx.get_discrete_state().Clone(), x
+
+
+def test_witness_pairs_and_clearance_match_the_queries(run):
+    c, cctx, _, _ = _frozen(run)
+    query = c.query_port.Eval(cctx)
+    X_WO = c.plant.EvalBodyPoseInWorld(c.ctx, c.obj_body).GetAsMatrix4()
+    for f in c.fingers:
+        d: dict = {}
+        w = c._witness(query, f.number, X_WO, d)
+        ref = witness_pair(query, f.geom_ids, c.obj_id)
+        assert w.distance == ref.distance
+        np.testing.assert_allclose(w.p_W1, ref.p_W1, atol=1e-12)
+        np.testing.assert_allclose(w.p_W0, ref.p_W0, atol=1e-12)
+        np.testing.assert_allclose(w.n_W, ref.n_W, atol=1e-12)
+        clear = min_distance(query, f.all_ids, c.obj_id)
+        assert c._clearance(query, f.number, d) == clear  # reusing the witness distances
+        assert c._clearance(query, f.number, {}) == clear
+
+
+@pytest.mark.parametrize("bias_and_gravity", [False, True])
+def test_update_matches_the_formulas_it_replaced(run, monkeypatch, bias_and_gravity):
+    """``bias_and_gravity``: C - tau_g from CalcBiasTerm and CalcGravityGeneralizedForces (the
+    path for plants with damped joints or force elements besides gravity), else from one
+    inverse-dynamics call at zero acceleration."""
+    c, cctx, ds, x = _frozen(run)
+    assert c._forces is not None  # custom_a: gravity is the only force element, no damping
+    if bias_and_gravity:
+        monkeypatch.setattr(c, "_forces", None)
+    plant, ctx = c.plant, c.ctx
+    xd_before = ds.get_vector(0).value().copy()
+    c._update(cctx, ds)
+    rec = c.log[-1]
+    xd = ds.get_vector(0).value()
+    assert rec.phase.startswith("wx") and rec.n_solves == 1 and not rec.contact[2]
+    q, v = x[:c.nq], x[c.nq:]
+    f = c.fingers[1]
+    fc = c.commanded.finger(2)
+    # The GCF from the witness pair and eq. 1 through the 6x6 adjoints, palm frame included.
+    query = c.query_port.Eval(cctx)
+    w = witness_pair(query, f.geom_ids, c.obj_id)
+    pose = lambda body: plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()  # noqa: E731
+    X_WP, X_WO, X_WB1 = pose(c.scene.palm_body), pose(c.obj_body), pose(f.body)
+    gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, X_WB1[:3, :3] @ f.axis_B, X_WB1, X_WO,
+                           w.distance)
+    T_PW = inv_T(X_WP)
+    kV = JacobianWrtVariable.kV
+    J1 = plant.CalcJacobianSpatialVelocity(ctx, kV, f.frame, np.zeros(3), c.palm_frame, f.frame)
+    J0 = plant.CalcJacobianSpatialVelocity(ctx, kV, c.obj_frame, np.zeros(3), c.palm_frame,
+                                           c.obj_frame)
+    Ad1 = adjoint(gcf.T_L1B1)
+    Ad0 = adjoint(gcf.T_L1B0(T_PW @ X_WB1, T_PW @ X_WO))
+    np.testing.assert_allclose(rec.object_twist, J0 @ v, atol=1e-14)
+    np.testing.assert_allclose(rec.v_meas[2], Ad1 @ (J1 @ v) - Ad0 @ (J0 @ v), atol=1e-12)
+    v_ref = fc.v_ref.copy()
+    if w.distance < c.gains.antiwindup_distance and v_ref[SEP] > 0.0:
+        v_ref[SEP] = 0.0
+    np.testing.assert_array_equal(rec.v_ref[2], v_ref)
+    # Eq. 2 by the planner on those terms; the other fingers hold (u_ref = 0).
+    theta = q[c.hand_q]
+    u = f.planner.solve(Ad1 @ J1[:, f.v_idx], -Ad0 @ c.commanded.object_twist, v_ref,
+                        theta[f.hand_pos], f.healthy, c.weights_for(fc.zero_weights))
+    u_ref = np.zeros(len(c.hand_q))
+    u_ref[f.hand_pos] = u
+    np.testing.assert_allclose(rec.u_ref, u_ref, rtol=1e-9, atol=1e-12)
+    # theta_ref integrated in the limits; tau = M a + C - tau_g on the fingers, C - tau_g palm.
+    nh = len(c.hand_q)
+    theta_ref = np.clip(xd_before[:nh] + CONTROL_PERIOD * rec.u_ref, c.lower, c.upper)
+    np.testing.assert_array_equal(rec.theta_ref, theta_ref)
+    hv, pv = c.hand_v, c.scene.palm_v_idx
+    M = plant.CalcMassMatrix(ctx)
+    Cv, g = plant.CalcBiasTerm(ctx), plant.CalcGravityGeneralizedForces(ctx)
+    a = c.gains.kp * (theta_ref - theta) + c.gains.kd * (rec.u_ref - v[hv])
+    tau = np.zeros(c.n_act)
+    tau[c.scene.hand_actuator_idx] = M[np.ix_(hv, hv)] @ a + Cv[hv] - g[hv]
+    tau[c.scene.palm_actuator_idx] = Cv[pv] - g[pv]
+    np.testing.assert_allclose(xd[c._sl["tau"]], tau, rtol=1e-10, atol=1e-10)
+    np.testing.assert_array_equal(xd[c._sl["theta"]], rec.theta_ref)
+    np.testing.assert_array_equal(xd[c._sl["u"]], rec.u_ref)
+    np.testing.assert_array_equal(xd[c._sl["palm_v"]], np.zeros(6))  # the palm holds
+    c.log.pop()
+
+
+def test_update_falls_back_when_the_kernel_solve_does_not_finish(run, monkeypatch):
+    """An active-set status other than optimal: the planner's solve (with DAQP) decides."""
+    c, cctx, ds, _ = _frozen(run)
+    c._update(cctx, ds.Clone())
+    expected = c.log.pop().u_ref.copy()
+    real = controller_kernels.finger_step
+
+    def unfinished(*args):
+        real(*args[:-1], np.zeros_like(args[-1]))  # A, b, v_meas written; u_ref not
+        return -4  # iteration limit
+
+    monkeypatch.setattr(controller_kernels, "finger_step", unfinished)
+    c._update(cctx, ds)
+    rec = c.log.pop()
+    np.testing.assert_allclose(rec.u_ref, expected, rtol=1e-12, atol=1e-15)
+    assert np.any(rec.u_ref != 0.0)
+
+
+def test_plan_follows_the_command_object(run):
+    c = run.controller
+    cmd = Command(fingers={3: FingerCommand("pusher"), 2: FingerCommand("free"),
+                           1: FingerCommand("pinch")}, palm_twist=np.ones(6))
+    plan = c._plan(cmd)
+    assert c._plan(cmd) is plan  # kept while the command is the same object
+    assert [f.number for f, _, _ in plan.active] == [1, 2, 3]  # pinch, free, pusher
+    assert plan.pushers == (3,) and plan.pinch == (1,) and plan.free == (2,)
+    assert plan.guided == (3, 2) and plan.palm_moves
+    other = Command(fingers={2: FingerCommand("free")})
+    assert c._plan(other) is not plan and not c._plan(other).palm_moves
+
+
+def test_palm_pose_integrates_the_twist_and_holds_without_one(tmp_path):
+    twist = np.array([0.1, -0.2, 0.3, 0.01, 0.02, -0.03])
+    tl = Timeline([Phase("hold", Command(), 0.01), Phase("move", Command(palm_twist=twist),
+                                                         0.01)])
+    r = build_run(load_hand("custom_a"), tl)
+    try:
+        c = r.controller
+        T0 = c.T_palm_des
+        advance(r, 0.007, progress=False)  # updates at 0, 2, 4, 6 ms: the palm holds
+        assert c.T_palm_des is T0
+        q_hold = c._palm_coordinates(T0)
+        advance(r, 0.0161, progress=False)  # 0.010 ... 0.016 s: four updates of motion
+        np.testing.assert_allclose(
+            c.T_palm_des, T0 @ np.linalg.matrix_power(exp_twist(twist * CONTROL_PERIOD), 4),
+            atol=1e-14)
+        x = c.GetMyContextFromRoot(r.simulator.get_context()).get_discrete_state(0).value()
+        palm_q = c._palm_coordinates(c.T_palm_des)
+        np.testing.assert_allclose(x[c._sl["palm_q"]], palm_q, atol=1e-15)
+        assert np.abs(x[c._sl["palm_v"]]).max() > 0
+        assert not np.allclose(palm_q, q_hold)
+    finally:
+        r.close()
+
+
+class _SphereQuery:
+    """A stand-in for Drake's QueryObject over spheres: exact signed distances, counted."""
+
+    def __init__(self, centers: dict, radii: dict):
+        self.c, self.r, self.calls = centers, radii, 0
+
+    def ComputeSignedDistancePairClosestPoints(self, a, b):  # noqa: N802 (Drake's name)
+        self.calls += 1
+        d = float(np.linalg.norm(self.c[a] - self.c[b]) - self.r[a] - self.r[b])
+        return type("Pair", (), {"distance": d})()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_pruned_closest_pair_is_the_brute_force_one(seed):
+    """Many object parts: the bounding-sphere pruning picks the pair the full loop picks
+    (first in geometry-major order among equal distances) and queries fewer pairs."""
+    from types import SimpleNamespace
+
+    from hom.sim.controller import HomController
+
+    rng = np.random.default_rng(seed)
+    n1, n0 = 3, 14
+    X_WB1, X_WO = exp_twist(rng.uniform(-1, 1, 6) * 0.2), exp_twist(rng.uniform(-1, 1, 6) * 0.2)
+    s1 = np.column_stack([rng.uniform(-0.02, 0.02, (n1, 3)), rng.uniform(0.003, 0.01, n1)])
+    s0 = np.column_stack([rng.uniform(-0.08, 0.08, (n0, 3)), rng.uniform(0.003, 0.01, n0)])
+    if seed == 0:
+        s0[7] = s0[3]  # two identical parts: a tie, the first (part 3) must win
+    g_ids, o_ids = [f"g{i}" for i in range(n1)], [f"o{j}" for j in range(n0)]
+    centers = {g: (X_WB1 @ [*s1[i, :3], 1])[:3] for i, g in enumerate(g_ids)}
+    centers.update({o: (X_WO @ [*s0[j, :3], 1])[:3] for j, o in enumerate(o_ids)})
+    radii = {**dict(zip(g_ids, s1[:, 3], strict=True)), **dict(zip(o_ids, s0[:, 3],
+                                                                    strict=True))}
+    query = _SphereQuery(centers, radii)
+    f = SimpleNamespace(geom_ids=g_ids, geom_poses=[np.eye(4)] * n1, spheres=s1)
+    fake = SimpleNamespace(_obj_geoms=[(o, np.eye(4)) for o in o_ids], _obj_spheres=s0,
+                           _body_pose=lambda _: X_WB1)
+    distances: dict = {}
+    best, d_best, (g, _, _) = HomController._closest_pruned(fake, query, f, X_WO, distances)
+    full = [[query.ComputeSignedDistancePairClosestPoints(a, b).distance for b in o_ids]
+            for a in g_ids]
+    flat = np.array(full).ravel()
+    i = int(np.argmin(flat))  # the first minimum
+    assert d_best == flat[i] and g == g_ids[i // n0]
+    assert query.calls - n1 * n0 < n1 * n0  # pruned some
+    assert min(distances.values()) == flat[i]
+    for a, gid in enumerate(g_ids):  # each queried geometry: an upper bound of its minimum
+        if gid in distances:
+            assert distances[gid] >= min(full[a])
