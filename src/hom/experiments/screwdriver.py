@@ -313,12 +313,17 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
         m["tip_on_table"] = float(np.mean(np.abs(tip) <= 0.002))
         ang = turned_about_axis(poses)
         turns = {}
+        standing_now = tilt_deg < 30.0
         for p in sorted(set(phase[kind == "turn"])):
-            sel = np.flatnonzero(phase == p)
-            turns[p] = float(np.degrees(ang[sel[-1]] - ang[sel[0]]))
+            sel = np.flatnonzero((phase == p) & standing_now)
+            turns[p] = float(np.degrees(ang[sel[-1]] - ang[sel[0]])) if len(sel) else 0.0
         m["turn_deg_per_cycle"] = turns
         m["turn_cycles"] = int(sum(1 for v in turns.values() if v >= 10.0))
-        m["turned_deg"] = float(np.degrees(ang[wield][-1] - ang[wield][0]))
+        # The turns' rotation while the tool stands (a falling tool also spins about its axis).
+        standing = tilt_deg < 30.0
+        step = np.diff(ang, prepend=ang[0])
+        counted = (kind == "turn") & standing & np.roll(standing, 1)
+        m["turned_deg"] = float(np.degrees(step[counted].sum()))
         m["max_tilt_in_wield_deg"] = float(tilt_deg[wield].max())
     else:
         m.update(loaded_tilt_deg=None, tip_on_table=0.0, turn_cycles=0, turned_deg=0.0)
