@@ -256,3 +256,12 @@ def test_split_relative_twist_ordering():
     assert V[1] == 11.0
     np.testing.assert_array_equal(join_relative_twist(**split_relative_twist(V)), V)
     np.testing.assert_array_equal(join_relative_twist(sep=2.0), [0, 0, 0, 2.0, 0, 0])
+
+
+def test_contact_velocity_sets_only_separation_and_slide():
+    from hom.gcf import SEP, SLIDE, contact_velocity
+
+    v = contact_velocity(0.02, -0.01, 0.005)
+    expected = np.zeros(6)
+    expected[SEP], expected[SLIDE[0]], expected[SLIDE[1]] = 0.02, -0.01, 0.005
+    np.testing.assert_array_equal(v, expected)

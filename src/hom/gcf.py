@@ -55,6 +55,16 @@ _SLIDE_SLICE = slice(SLIDE[0], SLIDE[1] + 1)
 _PARALLEL_TOL = 1e-9
 
 
+
+def contact_velocity(sep: float = 0.0, slide_y: float = 0.0, slide_z: float = 0.0) -> Array:
+    """A reference relative contact velocity (eq. 1 order) with only ``v_sep`` and
+    ``v_slide`` set."""
+    v = np.zeros(6)
+    v[SEP] = sep
+    v[SLIDE[0]] = slide_y
+    v[SLIDE[1]] = slide_z
+    return v
+
 def frame_from_normal(normal: ArrayLike, y_hint: ArrayLike) -> Array:
     """Rotation ``[x, y, z]`` (columns), see :func:`_frame_rows` (``x`` = normal, ``y`` maximally
     aligned with ``y_hint``, ``z = x cross y``; deterministic fallback for a parallel hint)."""

@@ -40,7 +40,7 @@ from hom.experiments.common import (
     timed_out_phases,
 )
 from hom.experiments.pinch_twist import PAIR, PINCH_DEPTH, lowest_point_z, pick_phases
-from hom.gcf import SEP, SLIDE
+from hom.gcf import contact_velocity as _v
 from hom.hands.config import HandConfig
 
 NAME = "pin-pusher"
@@ -81,14 +81,6 @@ def _cmd(pusher: FingerCommand | None = None, s: float = 0.0,
     if pusher is not None:
         fingers[PUSHER] = pusher
     return Command(fingers=fingers, s=s)
-
-
-def _v(sep: float = 0.0, slide_y: float = 0.0, slide_z: float = 0.0) -> np.ndarray:
-    v = np.zeros(6)
-    v[SEP] = sep
-    v[SLIDE[0]] = slide_y
-    v[SLIDE[1]] = slide_z
-    return v
 
 
 def _g(o: Observation, key: str, default: float = 0.0) -> float:

@@ -34,7 +34,7 @@ from hom.experiments.common import (
     timed_out_phases,
 )
 from hom.experiments.pin_pusher import Steered
-from hom.gcf import SEP, SLIDE
+from hom.gcf import contact_velocity as _v
 from hom.hands.config import HandConfig
 from hom.hands.tool_pregrasp import ToolPinchRequest, tool_pregrasp
 from hom.objects.rest import OnRest
@@ -83,14 +83,6 @@ def tip_height(o: Observation) -> float:
 
 
 # ---------------------------------------------------------------------- commands
-def _v(sep: float = 0.0, slide_y: float = 0.0, slide_z: float = 0.0) -> np.ndarray:
-    v = np.zeros(6)
-    v[SEP] = sep
-    v[SLIDE[0]] = slide_y
-    v[SLIDE[1]] = slide_z
-    return v
-
-
 def _cmd(pinch: FingerCommand | None = None, f2: FingerCommand | None = None, *,
          s: float = 0.0, object_twist=None, palm_twist=None) -> Command:
     fingers = {}
