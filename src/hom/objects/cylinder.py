@@ -19,9 +19,15 @@ class CylinderSpec:
     height: float = 0.10
     mass: float = 0.05
     friction: float = 1.0
-    hydroelastic_modulus: float = 5.0e6
-    resolution_hint: float = 0.004
-    compliant: bool = True  # compliant hydroelastic; False: rigid (against compliant fingers)
+    hydroelastic_modulus: float = 5.0e6  # used when compliant
+    # Drake's tessellation: 16 sides at 6 mm, faces at most 0.3 mm inside the true surface (as
+    # the hand's 5 mm capsules); 4 mm (24 sides) costs 10-20 % more per pinch step.
+    resolution_hint: float = 0.006
+    # Rigid against the compliant fingers (the finger-cylinder contact stays hydroelastic; on
+    # the rigid table it falls back to point contact): a compliant cylinder on the rigid table
+    # costs ~0.7 ms more per 1 ms step, and a compliant-compliant pinch more too, for the same
+    # experiment metrics (benchmarks/bench_plant.py, README "Contact settings").
+    compliant: bool = False
 
     name = "cylinder"
 
@@ -32,7 +38,7 @@ class CylinderSpec:
                                                     [0.0, 0.0, 1.0])
 
     def register(self, plant, body, *, dissipation: float, relaxation_time: float) -> list:
-        """One hydroelastic cylinder (compliant by default) and its visual; the collision ids."""
+        """One hydroelastic cylinder (rigid by default) and its visual; the collision ids."""
         from pydrake.geometry import Cylinder
         from pydrake.math import RigidTransform
 

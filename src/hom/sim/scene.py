@@ -5,7 +5,8 @@
   toward a desired palm pose integrated from the commanded palm twist.
 * Every finger joint gets a torque actuator (vendor URDFs declare none); the HOM
   controller computes those torques by inverse dynamics.
-* Hydroelastic contact (compliant hand links and object, rigid table), SAP at 1 ms.
+* Hydroelastic contact (compliant hand links; rigid table; a rigid cylinder, or an object's
+  own compliant parts), SAP at 1 ms.
 * Hand self-collision is filtered: the convex hulls of neighbouring links overlap.
 
 :func:`build_scene` builds it; the controller uses the same plant with a context of its own
@@ -66,8 +67,28 @@ class ContactSettings:
     # hulls as they are. A coarse hint shrinks a capsule's contact mesh well inside the shape
     # that signed distance sees.
     hand_resolution_hint: float = 0.005
-    dissipation: float = 5.0
-    relaxation_time: float = 0.01
+    dissipation: float = 5.0  # s/m, Hunt-Crossley ("lagged", "similar")
+    relaxation_time: float = 0.01  # s, SAP's Kelvin-Voigt model ("sap" only)
+    # Drake's discrete contact approximation, all solved by SAP: "sap" (SAP's Kelvin-Voigt
+    # model, relaxation_time), "lagged" or "similar" (Hunt-Crossley, dissipation). "lagged"
+    # makes a pinch step 10-15 % cheaper (a table point contact 10 % dearer) with the same
+    # mean metrics, but doubles the brief slip at a twist reversal (max_slide_speed_mps):
+    # benchmarks/bench_plant.py, README "Contact settings".
+    discrete_approximation: str = "sap"
+
+
+_APPROXIMATIONS = {"sap": DiscreteContactApproximation.kSap,
+                   "lagged": DiscreteContactApproximation.kLagged,
+                   "similar": DiscreteContactApproximation.kSimilar}
+
+
+def _approximation(settings: ContactSettings) -> DiscreteContactApproximation:
+    try:
+        return _APPROXIMATIONS[settings.discrete_approximation]
+    except KeyError:
+        raise HomError(f"ContactSettings.discrete_approximation "
+                       f"{settings.discrete_approximation!r} is not one of "
+                       f"{sorted(_APPROXIMATIONS)}; pick one of those") from None
 
 
 @dataclass
@@ -190,7 +211,7 @@ def build_scene(
     settings = settings or ContactSettings()
     urdf = description_urdf(config, hand_path)
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, settings.time_step)
-    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+    plant.set_discrete_contact_approximation(_approximation(settings))
     plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
     parser = Parser(plant, scene_graph)
     try:
