@@ -24,7 +24,7 @@ limits so a hand that cannot reach still ends the run.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -42,16 +42,24 @@ from hom.experiments.common import (
 from hom.experiments.pinch_twist import PAIR, PINCH_DEPTH, lowest_point_z, pick_phases
 from hom.gcf import contact_velocity as _v
 from hom.hands.config import HandConfig
+from hom.hands.pusher_pregrasp import pusher_pregrasp
 
 NAME = "pin-pusher"
 PUSHER = 3
-PUSH_DEG = 30.0
+PUSH_DEG = 30.0  # the push ends here, or where finger 3 runs out of reach (it stalls)
 RETURN_DEG = 4.0
+MIN_CYCLE_DEG = 12.0  # a push that turned the cylinder this far (from where it began) counts
 PUSH_DEPTH = 0.008  # m, the pusher's reference penetration
-PLACE_SPEED = 0.025  # m/s, v_slide while finger 3 moves around the cylinder
+ROT_DEPTH = 0.005  # m, the pinch's reference penetration while the cylinder turns in it
+LOOSEN_S = 1.0  # s, the ramp from PINCH_DEPTH to ROT_DEPTH
+PLACE_SPEED = 0.03  # m/s, v_slide while finger 3 moves around the cylinder
 PLACE_DISTANCE = 0.008  # m, the distance kept while moving around
-BELOW = 0.015  # m, the lever arm wanted below the pinch axis
+BELOW = 0.03  # m, finger 3's lever arm below the pinch axis (push away from the palm)
+ABOVE = 0.012  # m, its lever arm above the pinch axis (the other side: toward the palm)
+PLACED_TOL = 0.004  # m, how close to the wanted lever arm a placed finger is
 FACING = 0.7  # n3 . (push direction) wanted before approaching
+STALL_S = 0.4  # s without STALL_DEG of rotation ends a push or a return
+STALL_DEG = 1.0
 
 
 @dataclass
@@ -73,9 +81,9 @@ class Steered(Phase):
         return super().done(obs)
 
 
-def _cmd(pusher: FingerCommand | None = None, s: float = 0.0,
-         tripod: bool = False) -> Command:
-    pinch = FingerCommand("tripod" if tripod else "pinch", force=PINCH_DEPTH,
+def _cmd(pusher: FingerCommand | None = None, s: float = 0.0, tripod: bool = False,
+         depth: float = ROT_DEPTH) -> Command:
+    pinch = FingerCommand("tripod" if tripod else "pinch", force=depth,
                           zero_weights=("spin", "roll"))
     fingers = {k: pinch for k in PAIR}
     if pusher is not None:
@@ -87,26 +95,34 @@ def _g(o: Observation, key: str, default: float = 0.0) -> float:
     return float(o.extra.get(f"{key}_{PUSHER}", default))
 
 
-def place_steer(sign: float) -> Callable:
-    """Finger 3 free: slide around the cylinder (at ``PLACE_DISTANCE``) until its normal faces
-    ``sign`` times the push direction, ``BELOW`` below the pinch axis."""
+def loosen_steer(o: Observation, ph: Phase) -> Command:
+    """The pinch eases from the pick's force to the rotation's on a ``LOOSEN_S`` ramp: its
+    torsional friction must let gravity swing the cylinder back (Results C)."""
+    a = min(1.0, o.t_phase / LOOSEN_S)
+    return _cmd(depth=PINCH_DEPTH + a * (ROT_DEPTH - PINCH_DEPTH))
+
+
+def place_steer(lever: float) -> Callable:
+    """Finger 3 free: slide over the cylinder (at ``PLACE_DISTANCE``) until its normal faces
+    the push direction (the palm side) with its closest point ``lever`` below the pinch
+    axis (negative: above it, where the same push turns the cylinder the other way)."""
 
     def steer(o: Observation, ph: Phase) -> Command:
         if f"facing_{PUSHER}" not in o.extra:
             return _cmd(FingerCommand("free"))
-        facing = sign * _g(o, "facing")
-        ty, tz = sign * _g(o, "to_push_y"), sign * _g(o, "to_push_z")
-        dy, dz = 0.0, 0.0
-        if _g(o, "below") < BELOW:
-            dy, dz = _g(o, "down_y"), _g(o, "down_z")
+        facing = _g(o, "facing")
+        ty, tz = _g(o, "to_push_y"), _g(o, "to_push_z")
         if facing < -0.5:  # (nearly) opposite: go around the side first
             ty += _g(o, "around_y")
             tz += _g(o, "around_z")
         if facing >= FACING:
             ty, tz = 0.0, 0.0
+        err = _g(o, "below") - lever  # > 0: too far down, slide up (against "down")
+        gain = float(np.clip(err / 0.01, -1.0, 1.0))
+        dy, dz = -gain * _g(o, "down_y"), -gain * _g(o, "down_z")
         vy, vz = ty + dy, tz + dz
         m = np.hypot(vy, vz)
-        scale = PLACE_SPEED / m if m > 1e-6 else 0.0
+        scale = PLACE_SPEED * min(1.0, m) / m if m > 1e-6 else 0.0
         sep = float(np.clip(5.0 * (o.distances[PUSHER] - PLACE_DISTANCE), -LINEAR_STEP,
                             LINEAR_STEP))
         return _cmd(FingerCommand("free", v_ref=_v(sep, vy * scale, vz * scale)))
@@ -114,9 +130,9 @@ def place_steer(sign: float) -> Callable:
     return steer
 
 
-def placed(sign: float) -> Callable:
-    return lambda o: (f"facing_{PUSHER}" in o.extra and sign * _g(o, "facing") >= FACING
-                      and _g(o, "below") >= BELOW)
+def placed(lever: float) -> Callable:
+    return lambda o: (f"facing_{PUSHER}" in o.extra and _g(o, "facing") >= FACING
+                      and abs(_g(o, "below") - lever) <= PLACED_TOL)
 
 
 def push_steer(sign: float) -> Callable:
@@ -130,31 +146,55 @@ def push_steer(sign: float) -> Callable:
     return steer
 
 
+def stalled(o: Observation, ph: Steered) -> bool:
+    """Finger 3 in contact for the last ``STALL_S`` and the rotation about the pinch axis
+    moved less than ``STALL_DEG`` meanwhile (finger 3 at the end of its reach, or gravity
+    balanced by the pinch's friction)."""
+    hist = ph.memo.setdefault("hist", [])
+    a = float(o.extra.get("pinch_angle", 0.0))
+    if not o.in_contact[PUSHER]:
+        hist.clear()
+        return False
+    hist.append((o.t_phase, a))
+    while hist and hist[0][0] < o.t_phase - STALL_S:
+        hist.pop(0)
+    return bool(o.t_phase - hist[0][0] >= STALL_S - 0.01
+                and abs(a - hist[0][1]) < np.deg2rad(STALL_DEG))
+
+
 PUSH = FingerCommand("pusher", force=PUSH_DEPTH, zero_weights=("roll",))
+# Touching: a deeper reference penetration (5 N at 2 mm) until contact is made. Under a force
+# command the normal belongs to the impedance controller, and at the push's 2 N the last
+# 2-3 mm can take longer than the phase (wuji: 1.6 mm/s); the push then starts at 2 N.
+TOUCH_DEPTH = 0.02
+TOUCH = FingerCommand("pusher", force=TOUCH_DEPTH, zero_weights=("roll",))
 
 
-def cycle(tag: str, face: float = 1.0, with_return: bool = True) -> list[Phase]:
-    """Place, approach, touch, push to ``PUSH_DEG``, return to near vertical (one cycle).
+def cycle(tag: str, lever: float, with_return: bool = True) -> list[Phase]:
+    """Place, approach, touch, push (to ``PUSH_DEG`` or a stall), return (one cycle).
 
-    ``face`` +1: finger 3 on the palm side pushes the cylinder away from the palm; -1: on
-    the far side, it pulls it toward the palm.
+    ``lever`` > 0: finger 3 below the pinch axis on the palm side pushes the cylinder away
+    from the palm; < 0: above it, the same push turns the cylinder toward the palm.
     """
     near = lambda o: o.distances[PUSHER] < 0.0035  # noqa: E731
     touching = lambda o: o.in_contact[PUSHER]  # noqa: E731
-    reached = lambda o: abs(o.extra.get("pinch_angle", 0.0)) >= np.deg2rad(PUSH_DEG)  # noqa: E731
-    back = lambda o: (o.t_phase > 0.1  # noqa: E731
-                      and abs(o.extra.get("pinch_angle", 0.0)) <= np.deg2rad(RETURN_DEG))
     free_in = FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))
+    where = "below" if lever > 0 else "above"
+    push = Steered(f"push_{tag}", _cmd(PUSH), 2.5, until_name=f"{PUSH_DEG} deg about the pinch "
+                   "axis or stalled", steer=push_steer(1.0))
+    push.until = lambda o, ph=push: (abs(o.extra.get("pinch_angle", 0.0))
+                                     >= np.deg2rad(PUSH_DEG) or stalled(o, ph))
     phases = [
-        Steered(f"place_{tag}", _cmd(FingerCommand("free")), 4.0, until=placed(face),
-                until_name="finger 3 facing the push direction below the pinch",
-                steer=place_steer(face)),
+        Steered(f"place_{tag}", _cmd(FingerCommand("free")), 6.0, until=placed(lever),
+                until_name=f"finger 3 facing the push direction {where} the pinch",
+                steer=place_steer(lever)),
         Phase(f"approach_{tag}", _cmd(free_in), 1.5, until=near, until_name="finger 3 near"),
-        Phase(f"touch_{tag}", _cmd(PUSH), 1.0, until=touching, until_name="finger 3 touches"),
-        Steered(f"push_{tag}", _cmd(PUSH), 2.5, until=reached,
-                until_name=f"{PUSH_DEG} deg about the pinch axis", steer=push_steer(1.0)),
+        Phase(f"touch_{tag}", _cmd(TOUCH), 1.0, until=touching, until_name="finger 3 touches"),
+        push,
     ]
     if with_return:
+        back = lambda o: (o.t_phase > 0.1  # noqa: E731
+                          and abs(o.extra.get("tilt_about_pinch", 1.0)) <= np.deg2rad(RETURN_DEG))
         phases.append(Steered(f"return_{tag}", _cmd(PUSH), 2.5, until=back,
                               until_name="back to near vertical", steer=push_steer(-1.0)))
     return phases
@@ -176,12 +216,13 @@ def timeline(config: HandConfig) -> Timeline:
     touching3 = lambda o: o.t_phase > 0.2 and all(o.in_contact[k] for k in (1, 2, 3))  # noqa: E731
     tripod = FingerCommand("tripod", force=PUSH_DEPTH, zero_weights=("spin", "roll"))
     final = [
-        Phase("tripod_close", _cmd(tripod, tripod=True), 1.0, until=touching3,
-              until_name="three fingers in contact"),
-        Phase("tripod_hold", _cmd(tripod, tripod=True), 1.0),
+        Phase("tripod_close", _cmd(tripod, tripod=True, depth=PINCH_DEPTH), 1.0,
+              until=touching3, until_name="three fingers in contact"),
+        Phase("tripod_hold", _cmd(tripod, tripod=True, depth=PINCH_DEPTH), 1.0),
     ]
-    return Timeline([*pick, *cycle("1", 1.0), release("a"), *cycle("2", -1.0), release("b"),
-                     *cycle("3", 1.0, with_return=False), *final])
+    loosen = Steered("loosen", _cmd(depth=PINCH_DEPTH), LOOSEN_S, steer=loosen_steer)
+    return Timeline([*pick, loosen, *cycle("1", BELOW), release("a"), *cycle("2", -ABOVE),
+                     release("b"), *cycle("3", BELOW, with_return=False), *final])
 
 
 SNAPSHOT_PHASES = ("hold", "push_1", "return_1", "place_2", "push_2", "return_2", "push_3",
@@ -189,12 +230,18 @@ SNAPSHOT_PHASES = ("hold", "push_1", "return_1", "place_2", "push_2", "return_2"
 
 
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
+    pp = pusher_pregrasp(config, hand_path=hand_path)
+    config = replace(config, pregrasp=pp.pregrasp)
     tl = timeline(config)
     ex = execute(NAME, config, tl, out, hand_path=hand_path, progress=progress,
                  snapshot_phases=SNAPSHOT_PHASES, align_object_to_pinch=PAIR)
     r, log, wall, build_s = ex.run, ex.log, ex.wall_s, ex.build_s
     metrics, ok, notes = pin_pusher_metrics(log, r.sim.cylinder, r.controller.timeline)
     sim_time = float(r.simulator.get_context().get_time())
+    metrics["pregrasp"] = {"distances_mm": [round(d * 1e3, 2) for d in pp.distances],
+                           "antipodal": round(pp.antipodal, 3),
+                           "push_alignment": round(pp.push_alignment, 3),
+                           "below_mm": round(pp.below * 1e3, 1)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in r.controller.timeline.transitions]
     metrics["build_s"] = round(build_s, 2)
     metrics["controller_update_median_ms"] = float(np.median([x.update_s for x in log]) * 1e3)
@@ -235,11 +282,16 @@ def pin_pusher_metrics(log, cyl, tl: Timeline):
     """
     phase = np.array([x.phase for x in log])
     _, ref, meas = pinch_velocity(log)
-    angles = np.abs(np.array(_angles(log)))
+    angles = np.array(_angles(log))  # rad about M's x, from the pose where M was set
     m: dict = {}
-    for key, name in (("rotation_push_deg", "push_1"), ("rotation_pull_deg", "push_2")):
+    away = _push_sign(angles, phase)
+    turned = {tag: _turned(angles, phase, f"push_{tag}", away * (-1.0 if tag == "2" else 1.0))
+              for tag in ("1", "2", "3")}
+    for key, name, sign in (("rotation_push_deg", "push_1", away),
+                            ("rotation_pull_deg", "push_2", -away)):
         sel = phase == name
-        m[key] = float(np.degrees(angles[sel].max())) if sel.any() else 0.0
+        m[key] = float(np.degrees((sign * angles[sel]).max())) if sel.any() else 0.0
+    m["turned_per_push_deg"] = {tag: round(float(np.degrees(v)), 2) for tag, v in turned.items()}
     rotating = np.array([p.startswith(("push_", "return_")) for p in phase])
     m["rmse_ratio"] = {}
     if rotating.any():
@@ -253,7 +305,7 @@ def pin_pusher_metrics(log, cyl, tl: Timeline):
     m["mean_slide_speed_mps"] = float(np.mean(slide)) if slide else None
     names = [n for _, n in tl.transitions]
     m["cycles"] = sum(1 for tag in ("1", "2")
-                      if f"return_{tag}" in names and _reached(angles, phase, f"push_{tag}"))
+                      if f"return_{tag}" in names and turned[tag] >= np.deg2rad(MIN_CYCLE_DEG))
     tail = log[-10:]
     low = lowest_point_z(log[-1].object_pose, cyl.radius, cyl.height)
     held3 = all(all(x.contact.get(k, False) for k in (1, 2, 3)) for x in tail)
@@ -288,6 +340,18 @@ def _angles(log):
     return out
 
 
-def _reached(angles: np.ndarray, phase: np.ndarray, phase_name: str) -> bool:
-    sel = phase == phase_name
-    return bool(sel.any()) and float(angles[sel].max()) >= np.deg2rad(PUSH_DEG) * 0.8
+def _push_sign(angles: np.ndarray, phase: np.ndarray) -> float:
+    """+1 if the first push turned the cylinder to positive angles about M's x (away from the
+    palm), -1 otherwise."""
+    sel = phase == "push_1"
+    return 1.0 if not sel.any() or angles[sel][-1] >= angles[sel][0] else -1.0
+
+
+def _turned(angles: np.ndarray, phase: np.ndarray, phase_name: str, sign: float) -> float:
+    """How far (rad) a push phase turned the cylinder in its direction ``sign`` from where the
+    phase began."""
+    sel = np.flatnonzero(phase == phase_name)
+    if sel.size == 0:
+        return 0.0
+    a = sign * angles[sel]
+    return float(a.max() - a[0])

@@ -30,6 +30,7 @@ from scipy.optimize import least_squares
 from hom.cache import content_key, entry_dir
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
+from hom.hands.pregrasp_scene import hand_geometry, joint_ranges
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
@@ -93,14 +94,7 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     plant = info.plant
     pctx = plant.GetMyMutableContextFromRoot(ctx)
     names = info.hand_joint_names
-    lower = np.array([plant.GetJointByName(n, info.hand).position_lower_limits()[0]
-                      for n in names])
-    upper = np.array([plant.GetJointByName(n, info.hand).position_upper_limits()[0]
-                      for n in names])
-    healthy = np.clip(np.array([config.healthy.get(n, 0.0) for n in names]), lower, upper)
-    start = dict(config.healthy)
-    start.update(config.pregrasp.joints)
-    q_start = np.clip(np.array([start.get(n, 0.0) for n in names]), lower, upper)
+    lower, upper, healthy, q_start = joint_ranges(info, config)
 
     def body_W(name: str) -> np.ndarray:
         return plant.EvalBodyPoseInWorld(pctx, plant.GetBodyByName(name, info.hand)).translation()
@@ -127,17 +121,7 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     pos = {n: i for i, n in enumerate(names)}
     var_idx = np.array([pos[j] for j in (*f1.joints, *f2.joints)])
     ids1, ids2 = finger_geometries(info, f1.body), finger_geometries(info, f2.body)
-    welded = set()
-    for b in (f1.body, f2.body):
-        for wb in plant.GetBodiesWeldedTo(plant.GetBodyByName(b, info.hand)):
-            welded.add(wb.name())
-    hand_ids, other_ids = [], []
-    for bi in plant.GetBodyIndices(info.hand):
-        body = plant.get_body(bi)
-        g = plant.GetCollisionGeometriesForBody(body)
-        hand_ids.extend(g)
-        if body.name() not in welded:
-            other_ids.extend(g)
+    hand_ids, other_ids = hand_geometry(info, (f1.body, f2.body))
     other_clearance = req.clearance + 0.006
     palm_t = info.palm_q_idx  # palm x, y, z, yaw, pitch, roll about the start pose
     q_base = plant.GetPositions(pctx).copy()

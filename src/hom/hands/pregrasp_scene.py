@@ -1,0 +1,43 @@
+"""What the pregrasp solvers share: the hand's joint ranges and start pose in a scene, and its
+collision geometry split into the fingers that move and the rest."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hom.hands.config import HandConfig
+
+
+def joint_ranges(info, config: HandConfig):
+    """``(lower, upper, healthy, q_start)`` over ``info.hand_joint_names``: the joint limits,
+    the healthy pose and the config's pregrasp (healthy where it is silent), both clipped to
+    the limits."""
+    plant, names = info.plant, info.hand_joint_names
+    lower = np.array([plant.GetJointByName(n, info.hand).position_lower_limits()[0]
+                      for n in names])
+    upper = np.array([plant.GetJointByName(n, info.hand).position_upper_limits()[0]
+                      for n in names])
+    healthy = np.clip(np.array([config.healthy.get(n, 0.0) for n in names]), lower, upper)
+    start = dict(config.healthy)
+    if config.pregrasp is not None:
+        start.update(config.pregrasp.joints)
+    q_start = np.clip(np.array([start.get(n, 0.0) for n in names]), lower, upper)
+    return lower, upper, healthy, q_start
+
+
+def hand_geometry(info, finger_bodies) -> tuple[list, list]:
+    """``(hand_ids, other_ids)``: every collision geometry of the hand, and those of the bodies
+    not welded to any of ``finger_bodies`` (names)."""
+    plant = info.plant
+    welded = set()
+    for b in finger_bodies:
+        for wb in plant.GetBodiesWeldedTo(plant.GetBodyByName(b, info.hand)):
+            welded.add(wb.name())
+    hand_ids, other_ids = [], []
+    for bi in plant.GetBodyIndices(info.hand):
+        body = plant.get_body(bi)
+        g = plant.GetCollisionGeometriesForBody(body)
+        hand_ids.extend(g)
+        if body.name() not in welded:
+            other_ids.extend(g)
+    return hand_ids, other_ids

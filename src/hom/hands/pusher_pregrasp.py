@@ -1,0 +1,285 @@
+"""A pregrasp for experiment 3 (Results C): a pinch of fingers 1 and 2 with finger 3 placed as
+its pusher, below the pinch axis on the palm side of the standing cylinder.
+
+The cylinder pregrasp (:mod:`hom.hands.pregrasp`) only places the pinching fingers; finger 3
+stays at the healthy pose, beside finger 2 and off the pinch line, where it has no lever about
+the pinch axis. Eq. 3 needs the pusher's contact off that axis: this solver finds the joints of
+fingers 1, 2 and 3 and a correction of the palm pose (6 DoF about the config's pregrasp) such
+that
+
+* fingers 1 and 2 are at ``clearance`` from the cylinder with antipodal, horizontal normals at
+  ``grasp_below_top`` below its top (as the cylinder pregrasp, so the pick is the same);
+* finger 3 presses the cylinder (``press`` deep), its witness point ``below`` under the pinch
+  line and its normal (finger toward cylinder) along the push direction: horizontal, across
+  the pinch axis, away from the palm; the start pose then backs it off to
+  ``pusher_clearance`` (same lever arm and facing, joints near the pressing ones), so the
+  approach along its normal ends where it can press;
+* finger 3 keeps ``finger_clearance`` from fingers 1 and 2, the other hand bodies stay
+  ``clearance`` from the cylinder, and no hand geometry comes within ``table_clearance`` of the
+  table.
+
+``reach`` reports, for the two places experiment 3 pushes from (the lever arm below the pinch
+line, and ``above`` over it, with the pinch and the palm as solved), how close finger 3's best
+configuration comes to pressing there: (distance, lever arm, n3 . push direction).
+Cached by the hand's config, the cylinder and the request, like the tool pregrasp.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.framework import DiagramBuilder
+from scipy.optimize import least_squares
+
+from hom.cache import content_key, entry_dir
+from hom.errors import HomError
+from hom.hands.config import HandConfig, Pregrasp
+from hom.hands.pregrasp import _Kin, palm_directions
+from hom.hands.pregrasp_scene import hand_geometry, joint_ranges
+from hom.objects.cylinder import CylinderSpec
+from hom.sim.queries import min_distance, witness_pair
+from hom.sim.scene import build_scene, finger_geometries
+
+VERSION = "4"  # bump when the solver changes (cache key)
+
+
+@dataclass(frozen=True)
+class PusherPinchRequest:
+    """What the pregrasp must achieve."""
+
+    pair: tuple[int, int] = (1, 2)
+    pusher: int = 3
+    clearance: float = 0.012  # m, pinching fingers to the cylinder (the cylinder pregrasp's)
+    pusher_clearance: float = 0.008  # m, finger 3 to the cylinder
+    grasp_below_top: float = 0.022  # m, the pinch line below the cylinder's top
+    below: float = 0.03  # m, finger 3's witness point below the pinch line
+    above: float = 0.012  # m, where it must also reach above the pinch line (the other side)
+    press: float = 0.001  # m, the penetration finger 3 must reach at both places
+    finger_clearance: float = 0.004  # m, finger 3 to fingers 1 and 2
+    table_clearance: float = 0.01  # m, any hand geometry to the table
+
+
+@dataclass
+class PusherPregrasp:
+    pregrasp: Pregrasp
+    distances: tuple[float, float, float]  # fingers pair[0], pair[1], pusher to the cylinder
+    antipodal: float  # n1 . n2 (-1: exactly opposed)
+    push_alignment: float  # n3 . push direction (1: pushing straight across the pinch axis)
+    below: float  # m, finger 3's witness point under the pinch line
+    finger_clearance: float
+    cost: float
+    # finger 3 pressing below and above the pinch line: (distance, lever, n3 . push direction)
+    reach: tuple = ()
+
+
+def _finger(config: HandConfig, k: int):
+    n = len(config.fingers)
+    if not 1 <= k <= n:
+        raise HomError(f"{config.path}: the pin-pusher needs finger {k}, the hand has {n}")
+    return config.fingers[k - 1]
+
+
+def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
+                          request: PusherPinchRequest | None = None,
+                          hand_path=None) -> PusherPregrasp:
+    """Solve (no cache) for the pin-pusher pregrasp of ``config`` on the standing cylinder."""
+    req = request or PusherPinchRequest()
+    cyl = cylinder or CylinderSpec()
+    if config.pregrasp is None:
+        raise HomError(f"{config.path}: no 'pregrasp' section (the palm's start pose comes from "
+                       f"it); generate one with `hom hand pregrasp {config.path}`")
+    f1, f2, f3 = (_finger(config, k) for k in (*req.pair, req.pusher))
+    X_WO = cyl.rest_pose(0.0)
+    X_OP = RigidTransform(RollPitchYaw(config.pregrasp.palm_rpy), config.pregrasp.palm_xyz)
+    builder = DiagramBuilder()
+    info = build_scene(builder, config, X_WO.multiply(X_OP), cyl, hand_path=hand_path)
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    plant, sg = info.plant, info.scene_graph
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    sgctx = sg.GetMyContextFromRoot(ctx)
+    names = info.hand_joint_names
+    lower, upper, healthy, q_start = joint_ranges(info, config)
+    pos = {n: i for i, n in enumerate(names)}
+    var_idx = np.array([pos[j] for j in (*f1.joints, *f2.joints, *f3.joints)])
+    n3 = len(f3.joints)
+    obj_ids = info.object_ids
+    table_ids = plant.GetCollisionGeometriesForBody(plant.world_body())
+    ids1, ids2, ids3 = (finger_geometries(info, f.body) for f in (f1, f2, f3))
+
+    def chain_ids(f) -> list:
+        """Geometries of a finger's moving links (its joints' child bodies)."""
+        out = []
+        for j in f.joints:
+            out.extend(plant.GetCollisionGeometriesForBody(
+                plant.GetJointByName(j, info.hand).child_body()))
+        return out
+
+    f3_chain, f12_chain = chain_ids(f3), chain_ids(f1) + chain_ids(f2)
+    hand_ids, other_ids = hand_geometry(info, (f1.body, f2.body, f3.body))
+    q_base = plant.GetPositions(pctx).copy()
+    q_base[info.hand_q_idx] = q_start
+    up = X_WO.rotation().col(2)
+    pinch_W = X_WO.multiply([0.0, 0.0, cyl.height / 2 - req.grasp_below_top])
+
+    nv = len(var_idx)
+
+    def set_z(z, f3_joints=None):
+        """Set the hand (pinch and finger 3 joints, palm from ``z``; finger 3 replaced by
+        ``f3_joints`` if given) and the cylinder at rest; return the query object."""
+        q = q_base.copy()
+        qh = q_start.copy()
+        qh[var_idx] = z[:nv]
+        if f3_joints is not None:
+            qh[var_idx[nv - n3:]] = f3_joints
+        q[info.hand_q_idx] = qh
+        q[info.palm_q_idx] = z[nv:nv + 6]
+        plant.SetPositions(pctx, q)
+        plant.SetFreeBodyPose(pctx, info.object_body, X_WO)
+        return sg.get_query_output_port().Eval(sgctx)
+
+    def palm_normal_W() -> np.ndarray:
+        R = plant.EvalBodyPoseInWorld(pctx, info.palm_body).rotation().matrix()
+        return R @ palm_normal_P
+
+    kin = _Kin(config, cyl, hand_path)
+    _, palm_normal_P = palm_directions(kin, config, healthy)
+
+    def push_direction(w1) -> np.ndarray:
+        d = np.cross(up, w1.n_W)  # horizontal, across the pinch axis
+        d -= up * (d @ up)
+        d /= max(np.linalg.norm(d), 1e-9)
+        return d if d @ palm_normal_W() > 0 else -d
+
+    wn = [0.5]
+
+    def terms(query):
+        w1, w2, w3 = (witness_pair(query, ids, obj_ids) for ids in (ids1, ids2, ids3))
+        mid = 0.5 * (w1.p_W0 + w2.p_W0)
+        return w1, w2, w3, mid, push_direction(w1)
+
+    def pusher_terms(query, mid, d, lever: float, distance: float) -> list:
+        w3 = witness_pair(query, ids3, obj_ids)
+        return [100.0 * (w3.distance - distance), wn[0] * (w3.n_W @ d - 1.0),
+                10.0 * ((mid - w3.p_W0) @ up - lever),
+                60.0 * max(0.0, req.finger_clearance - min_distance(query, f3_chain, f12_chain))]
+
+    def residuals(z):
+        query = set_z(z)
+        w1, w2, w3, mid, d = terms(query)
+        res = [100.0 * (w1.distance - req.clearance), 100.0 * (w2.distance - req.clearance),
+               wn[0] * (w1.n_W @ w2.n_W + 1.0), wn[0] * (w1.n_W @ up), wn[0] * (w2.n_W @ up),
+               10.0 * ((w1.p_W0 - pinch_W) @ up), 10.0 * ((w2.p_W0 - pinch_W) @ up)]
+        res += pusher_terms(query, mid, d, req.below, -req.press)  # finger 3 pressing
+        res.append(100.0 * max(0.0, req.table_clearance
+                               - min_distance(query, hand_ids, table_ids)))
+        if other_ids:
+            res.append(60.0 * max(0.0, req.clearance - min_distance(query, other_ids, obj_ids)))
+        res.extend(0.02 * (z[:nv] - healthy[var_idx]))
+        res.extend(0.05 * z[nv + 3:nv + 6])
+        # The same pinch and palm must let finger 3 press above the pinch line too (the pull).
+        if len(z) > nv + 6:
+            res += pusher_terms(set_z(z, z[nv + 6:]), mid, d, -req.above, -req.press)
+        return np.array(res)
+
+    lo3, hi3 = lower[var_idx[nv - n3:]], upper[var_idx[nv - n3:]]
+    span = np.array([0.06, 0.06, 0.06, 0.8, 0.8, 0.8])
+    lb = np.concatenate([lower[var_idx], -span, lo3])
+    ub = np.concatenate([upper[var_idx], span, hi3])
+    # Seeds: finger 3 abducted toward finger 2 and curled more or less.
+    f3_idx = np.arange(nv - n3, nv)
+    seeds = []
+    for curl, abd in ((1.0, 0.0), (1.5, -0.3), (1.5, 0.3), (2.0, -0.3), (2.0, 0.3), (1.0, -0.3)):
+        z0 = np.concatenate([q_start[var_idx], np.zeros(6)])
+        z0[f3_idx[1:]] = np.clip(z0[f3_idx[1:]] * curl, lo3[1:], hi3[1:])
+        z0[f3_idx[0]] += abd
+        seeds.append(np.clip(np.concatenate([z0, z0[f3_idx] * 1.3]), lb, ub))
+    # Both places if one pinch and palm allow them (cost below 0.05), else the push from below
+    # alone (and ``reach`` says how close finger 3 comes above).
+    for m in (len(lb), nv + 6):  # with finger 3's configuration above, then without
+        best = None
+        for z0 in seeds:
+            wn[0] = 0.5
+            s = least_squares(residuals, z0[:m], bounds=(lb[:m], ub[:m]), diff_step=1e-4,
+                              max_nfev=200)
+            for w in (1.5, 3.0, 8.0):
+                wn[0] = w
+                s = least_squares(residuals, s.x, bounds=(lb[:m], ub[:m]), diff_step=1e-4,
+                                  max_nfev=150)
+            if best is None or s.cost < best.cost:
+                best = s
+            if best.cost < 2e-3:
+                break
+        if best.cost < 0.05:
+            break
+    query = set_z(best.x)
+    w1, w2, _, mid, d = terms(query)
+    q_touch = best.x[f3_idx].copy()
+
+    def finger3(lever: float, distance: float, seed: np.ndarray, pull: float) -> np.ndarray:
+        """Finger 3's joints (the pinch and the palm as solved) for ``distance`` at ``lever``,
+        facing the push direction, near ``seed`` (weight ``pull``)."""
+        def res(q3):
+            return np.array(pusher_terms(set_z(best.x, q3), mid, d, lever, distance)
+                            + list(pull * (q3 - seed)))
+
+        wn[0] = 3.0
+        return least_squares(res, np.clip(seed, lo3, hi3), bounds=(lo3, hi3), diff_step=1e-4,
+                             max_nfev=200).x
+
+    def where(q3) -> tuple[float, float, float]:
+        wq = witness_pair(set_z(best.x, q3), ids3, obj_ids)
+        return float(wq.distance), float((mid - wq.p_W0) @ up), float(wq.n_W @ d)
+
+    # The start: finger 3 backed off to ``pusher_clearance`` near where it presses, so the
+    # approach along its normal ends there. The check: it can also press above the pinch.
+    q_above = best.x[nv + 6:] if len(best.x) > nv + 6 else \
+        finger3(-req.above, -req.press, q_touch * 1.3, 0.02)
+    reach = (where(q_touch), where(q_above))
+    best.x[f3_idx] = finger3(req.below, req.pusher_clearance, q_touch, 0.3)
+    best.x = best.x[:nv + 6]
+    query = set_z(best.x)
+    w1, w2, w3, mid, d = terms(query)
+    query = set_z(best.x)
+    X_WP = plant.EvalBodyPoseInWorld(pctx, info.palm_body)
+    X_OP = X_WO.inverse().multiply(X_WP)
+    qh = q_start.copy()
+    qh[var_idx] = best.x[: len(var_idx)]
+    pre = Pregrasp(joints={n: float(round(v, 5)) for n, v in zip(names, qh, strict=True)},
+                   palm_xyz=tuple(float(round(v, 6)) for v in X_OP.translation()),
+                   palm_rpy=tuple(float(round(v, 6))
+                                  for v in X_OP.rotation().ToRollPitchYaw().vector()))
+    return PusherPregrasp(pre, (float(w1.distance), float(w2.distance), float(w3.distance)),
+                          float(w1.n_W @ w2.n_W), float(w3.n_W @ d),
+                          float((mid - w3.p_W0) @ up),
+                          float(min_distance(query, f3_chain, f12_chain)), float(best.cost),
+                          tuple(reach))
+
+
+def pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
+                    request: PusherPinchRequest | None = None,
+                    hand_path=None) -> PusherPregrasp:
+    """:func:`solve_pusher_pregrasp`, cached by the hand's config, the cylinder and the
+    request."""
+    req = request or PusherPinchRequest()
+    cyl = cylinder or CylinderSpec()
+    cfg_text = config.path.read_text() if config.path and config.path.exists() else config.name
+    key = content_key(VERSION, cfg_text, json.dumps(asdict(cyl), sort_keys=True),
+                      json.dumps(asdict(req), sort_keys=True))
+    path = entry_dir("pusher_pregrasps", key) / "pregrasp.json"
+    if path.exists():
+        d = json.loads(path.read_text())
+        p = d.pop("pregrasp")
+        d["distances"] = tuple(d["distances"])
+        d["reach"] = tuple(tuple(r) for r in d.get("reach", ()))
+        return PusherPregrasp(Pregrasp(p["joints"], tuple(p["palm_xyz"]), tuple(p["palm_rpy"])),
+                              **d)
+    res = solve_pusher_pregrasp(config, cyl, req, hand_path)
+    path.write_text(json.dumps(asdict(res), indent=1))
+    return res
+
+
+__all__ = ["PusherPinchRequest", "PusherPregrasp", "pusher_pregrasp", "solve_pusher_pregrasp"]
