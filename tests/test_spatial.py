@@ -11,6 +11,7 @@ from scipy.linalg import expm
 from hom.spatial import (
     adjoint,
     body_twist_from_poses,
+    cross3,
     exp_so3,
     exp_twist,
     hat,
@@ -215,3 +216,13 @@ def test_small_angle_series_with_long_translation(rng, angle):
         T = exp_twist(V)
         np.testing.assert_allclose(T, expm(twist_hat(V)), rtol=0, atol=1e-10)
         np.testing.assert_allclose(log_T(T), V, rtol=0, atol=1e-10)
+
+
+def test_cross3_matches_numpy_and_hat():
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
+        np.testing.assert_allclose(cross3(a, b), hat(a) @ b, atol=1e-14)
+    np.testing.assert_allclose(cross3([1, 0, 0], (0.0, 1.0, 0.0)), [0.0, 0.0, 1.0])
+    assert cross3(a.reshape(3, 1), b).shape == (3,)

@@ -45,6 +45,15 @@ _SMALL_ANGLE = 1e-4
 # below read their inputs into Python floats once, compute with `math`, and build one array.
 
 
+
+def cross3(a: ArrayLike, b: ArrayLike) -> NDArray:
+    """Cross product of two 3-vectors (``np.cross`` costs ~50 us a call here, this ~3 us)."""
+    a0, a1, a2 = (a.reshape(3).tolist() if type(a) is np.ndarray
+                  else np.asarray(a, dtype=float).reshape(3).tolist())
+    b0, b1, b2 = (b.reshape(3).tolist() if type(b) is np.ndarray
+                  else np.asarray(b, dtype=float).reshape(3).tolist())
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+
 def _f3(x: ArrayLike) -> list[float]:
     """A 3-vector as three Python floats."""
     v = np.asarray(x, dtype=float).reshape(3).tolist()

@@ -18,7 +18,7 @@ import numpy as np
 
 from hom.commands import Command
 from hom.gcf import SEP, frame_from_normal
-from hom.spatial import adjoint, inv_T, make_T
+from hom.spatial import adjoint, cross3, inv_T, make_T
 
 
 def fingers_in(cmd: Command, mode: str) -> list[int]:
@@ -75,7 +75,7 @@ def push_direction(x_W: np.ndarray, axis_W: np.ndarray, away_W: np.ndarray) -> n
     object turns about ``x_W`` (eq. 3 with M's x along ``x_W``); its sign is chosen so that it
     points along ``away_W`` (e.g. from the palm to the object).
     """
-    d = np.cross(x_W, axis_W)
+    d = cross3(x_W, axis_W)
     nd = np.linalg.norm(d)
     if nd < 1e-9:
         raise ValueError("the object's axis is along the pinch axis; no push direction")
@@ -117,7 +117,7 @@ def pusher_guidance(x_W: np.ndarray, o_W: np.ndarray, axis_W: np.ndarray, d_W: n
     dy, dz = tangential(-np.asarray(axis_W, float))
     ay, az = tangential(x_W * (1.0 if r @ x_W >= 0.0 else -1.0))
     return {"along": float(n @ x_W), "facing": float(n @ d_W), "below": float(-(r @ axis_W)),
-            "side": float(np.sign(np.cross(x_W, r) @ n)), "to_push_y": ty, "to_push_z": tz,
+            "side": float(np.sign(cross3(x_W, r) @ n)), "to_push_y": ty, "to_push_z": tz,
             "down_y": dy, "down_z": dz, "around_y": ay, "around_z": az}
 
 

@@ -47,6 +47,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from hom.spatial import cross3
+
 __all__ = [
     "Surface",
     "SurfacePoint",
@@ -82,13 +84,6 @@ class PrincipalCurvature(NamedTuple):
     d1: Array
     d2: Array
     normal: Array
-
-
-def cross3(a: ArrayLike, b: ArrayLike) -> Array:
-    """Cross product of two 3-vectors (``np.cross`` costs ~20x more on single vectors)."""
-    a0, a1, a2 = _f3(a)
-    b0, b1, b2 = _f3(b)
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
 def tangent_basis(n: ArrayLike, y_hint: ArrayLike | None = None) -> Array:

@@ -131,8 +131,11 @@ def place_steer(lever: float) -> Callable:
 
 
 def placed(lever: float) -> Callable:
+    """Finger 3 facing the push direction, at the lever arm and near the cylinder (the pick
+    can leave the cylinder elsewhere in the pinch than the pregrasp had it)."""
     return lambda o: (f"facing_{PUSHER}" in o.extra and _g(o, "facing") >= FACING
-                      and abs(_g(o, "below") - lever) <= PLACED_TOL)
+                      and abs(_g(o, "below") - lever) <= PLACED_TOL
+                      and o.distances[PUSHER] <= PLACE_DISTANCE + PLACED_TOL)
 
 
 def push_steer(sign: float) -> Callable:

@@ -11,9 +11,9 @@ that
   ``grasp_below_top`` below its top (as the cylinder pregrasp, so the pick is the same);
 * finger 3 presses the cylinder (``press`` deep), its witness point ``below`` under the pinch
   line and its normal (finger toward cylinder) along the push direction: horizontal, across
-  the pinch axis, away from the palm; the start pose then backs it off to
-  ``pusher_clearance`` (same lever arm and facing, joints near the pressing ones), so the
-  approach along its normal ends where it can press;
+  the pinch axis, away from the palm; the start pose then backs its pressing point straight
+  out along the normal to ``pusher_clearance``, so the approach (that line reversed) ends
+  where it can press;
 * finger 3 keeps ``finger_clearance`` from fingers 1 and 2, the other hand bodies stay
   ``clearance`` from the cylinder, and no hand geometry comes within ``table_clearance`` of the
   table.
@@ -43,7 +43,11 @@ from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "4"  # bump when the solver changes (cache key)
+VERSION = "7"  # bump when the solver changes (cache key)
+# Weight of the pinch's normal terms over the pusher's: a pinch that is less than antipodal
+# lets the cylinder shift in the pick (wuji: 25 mm), and finger 3 then misses it.
+PINCH_FIRST = 3.0
+ACCEPT_ABOVE = 0.05  # least-squares cost the reach above the pinch may add
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,7 @@ class PusherPinchRequest:
     press: float = 0.001  # m, the penetration finger 3 must reach at both places
     finger_clearance: float = 0.004  # m, finger 3 to fingers 1 and 2
     table_clearance: float = 0.01  # m, any hand geometry to the table
+    joint_margin: float = 0.15  # rad, solved joints inside their limits (at most 10 % of range)
 
 
 @dataclass
@@ -170,8 +175,9 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
     def residuals(z):
         query = set_z(z)
         w1, w2, w3, mid, d = terms(query)
+        wp = PINCH_FIRST * wn[0]  # the pinch's normals before the pusher's facing
         res = [100.0 * (w1.distance - req.clearance), 100.0 * (w2.distance - req.clearance),
-               wn[0] * (w1.n_W @ w2.n_W + 1.0), wn[0] * (w1.n_W @ up), wn[0] * (w2.n_W @ up),
+               wp * (w1.n_W @ w2.n_W + 1.0), wp * (w1.n_W @ up), wp * (w2.n_W @ up),
                10.0 * ((w1.p_W0 - pinch_W) @ up), 10.0 * ((w2.p_W0 - pinch_W) @ up)]
         res += pusher_terms(query, mid, d, req.below, -req.press)  # finger 3 pressing
         res.append(100.0 * max(0.0, req.table_clearance
@@ -185,10 +191,13 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
             res += pusher_terms(set_z(z, z[nv + 6:]), mid, d, -req.above, -req.press)
         return np.array(res)
 
-    lo3, hi3 = lower[var_idx[nv - n3:]], upper[var_idx[nv - n3:]]
+    # Joints kept ``joint_margin`` inside their limits: the push and the press move them on.
+    margin = np.minimum(req.joint_margin, 0.1 * (upper - lower))
+    lo_v, hi_v = (lower + margin)[var_idx], (upper - margin)[var_idx]
+    lo3, hi3 = lo_v[nv - n3:], hi_v[nv - n3:]
     span = np.array([0.06, 0.06, 0.06, 0.8, 0.8, 0.8])
-    lb = np.concatenate([lower[var_idx], -span, lo3])
-    ub = np.concatenate([upper[var_idx], span, hi3])
+    lb = np.concatenate([lo_v, -span, lo3])
+    ub = np.concatenate([hi_v, span, hi3])
     # Seeds: finger 3 abducted toward finger 2 and curled more or less.
     f3_idx = np.arange(nv - n3, nv)
     seeds = []
@@ -197,9 +206,8 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         z0[f3_idx[1:]] = np.clip(z0[f3_idx[1:]] * curl, lo3[1:], hi3[1:])
         z0[f3_idx[0]] += abd
         seeds.append(np.clip(np.concatenate([z0, z0[f3_idx] * 1.3]), lb, ub))
-    # Both places if one pinch and palm allow them (cost below 0.05), else the push from below
-    # alone (and ``reach`` says how close finger 3 comes above).
-    for m in (len(lb), nv + 6):  # with finger 3's configuration above, then without
+
+    def solve(m: int):
         best = None
         for z0 in seeds:
             wn[0] = 0.5
@@ -213,8 +221,13 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
                 best = s
             if best.cost < 2e-3:
                 break
-        if best.cost < 0.05:
-            break
+        return best
+
+    # With finger 3's configuration above the pinch, and without it; both places if that
+    # costs the rest little (ACCEPT_ABOVE), else the push from below (``reach`` then says how
+    # close finger 3 comes above).
+    both, below_only = solve(len(lb)), solve(nv + 6)
+    best = both if both.cost < below_only.cost + ACCEPT_ABOVE else below_only
     query = set_z(best.x)
     w1, w2, _, mid, d = terms(query)
     q_touch = best.x[f3_idx].copy()
@@ -230,6 +243,19 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         return least_squares(res, np.clip(seed, lo3, hi3), bounds=(lo3, hi3), diff_step=1e-4,
                              max_nfev=200).x
 
+    def back_off(q_touch: np.ndarray) -> np.ndarray:
+        """Finger 3 where its pressing point, moved straight back along the normal, is
+        ``pusher_clearance`` from the cylinder: the approach is that line reversed."""
+        wt = witness_pair(set_z(best.x, q_touch), ids3, obj_ids)
+        target = wt.p_W1 - wt.n_W * (req.pusher_clearance - wt.distance)
+
+        def res(q3):
+            w = witness_pair(set_z(best.x, q3), ids3, obj_ids)
+            return np.concatenate([[100.0 * (w.distance - req.pusher_clearance)],
+                                   100.0 * (w.p_W1 - target), 0.05 * (q3 - q_touch)])
+
+        return least_squares(res, q_touch, bounds=(lo3, hi3), diff_step=1e-4, max_nfev=200).x
+
     def where(q3) -> tuple[float, float, float]:
         wq = witness_pair(set_z(best.x, q3), ids3, obj_ids)
         return float(wq.distance), float((mid - wq.p_W0) @ up), float(wq.n_W @ d)
@@ -239,7 +265,7 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
     q_above = best.x[nv + 6:] if len(best.x) > nv + 6 else \
         finger3(-req.above, -req.press, q_touch * 1.3, 0.02)
     reach = (where(q_touch), where(q_above))
-    best.x[f3_idx] = finger3(req.below, req.pusher_clearance, q_touch, 0.3)
+    best.x[f3_idx] = back_off(q_touch)
     best.x = best.x[:nv + 6]
     query = set_z(best.x)
     w1, w2, w3, mid, d = terms(query)

@@ -57,7 +57,7 @@ from hom.sim.queries import (
     plant_contact_surfaces,
 )
 from hom.sim.scene import SceneInfo, finger_geometries
-from hom.spatial import exp_twist, inv_T, log_so3, rpy_from_rotation
+from hom.spatial import cross3, exp_twist, inv_T, log_so3, rpy_from_rotation
 from hom.subassembly import (
     equal_pinch_force,
     fingers_in,
@@ -530,7 +530,7 @@ class HomController(LeafSystem):
             T_B0M = pinch_frame(contact_points[pair[0]], contact_points[pair[1]], X_WO)
             T_WM = X_WO @ T_B0M
             x, o = T_WM[:3, 0], T_WM[:3, 3]
-            if np.cross(x, w.p_W0 - o) @ w.n_W < 0.0:  # flip x (and z) so +s pushes
+            if cross3(x, w.p_W0 - o) @ w.n_W < 0.0:  # flip x (and z) so +s pushes
                 T_B0M = T_B0M @ np.diag([-1.0, 1.0, -1.0, 1.0])
             self.pinch_frame = T_B0M
             self.pinch_R_PM0 = (T_PB0 @ T_B0M)[:3, :3]
@@ -556,10 +556,10 @@ class HomController(LeafSystem):
             k = self.pusher_finger
             if k is not None:
                 wk = witness[k]
-                out["pusher_side"] = float(np.sign(np.cross(x, wk.p_W0 - o) @ wk.n_W))
+                out["pusher_side"] = float(np.sign(cross3(x, wk.p_W0 - o) @ wk.n_W))
             # The object's long axis from the vertical, signed about M's x (0: upright).
             z_O, up = X_WO[:3, 2], np.array([0.0, 0.0, 1.0])
-            out["tilt_about_pinch"] = float(np.arctan2(np.cross(up, z_O) @ x, up @ z_O))
+            out["tilt_about_pinch"] = float(np.arctan2(cross3(up, z_O) @ x, up @ z_O))
         else:
             pair = plan.pinch
             if len(pair) < 2:
@@ -602,7 +602,7 @@ class HomController(LeafSystem):
         ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = ref - z * (ref @ z)
         e1 /= np.linalg.norm(e1)
-        e2 = np.cross(z, e1)
+        e2 = cross3(z, e1)
         for k in plan.free:
             f = self.fingers[k - 1]
             wk = witness[k]
@@ -610,7 +610,7 @@ class HomController(LeafSystem):
             out[f"azimuth_{k}"] = float(np.arctan2(r @ e2, r @ e1))
             R_WB1 = self._body_pose(f)[:3, :3]
             R = frame_from_normal(wk.n_W, R_WB1 @ f.axis_B)
-            t = np.cross(z, -wk.n_W)  # -n: the outward normal of the object at the witness
+            t = cross3(z, -wk.n_W)  # -n: the outward normal of the object at the witness
             t_norm = np.linalg.norm(t)
             if t_norm > 1e-9:
                 t /= t_norm
