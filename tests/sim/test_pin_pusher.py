@@ -18,6 +18,7 @@ from hom.subassembly import (
 )
 
 RNG = np.random.default_rng(3)
+VENDOR = ("wuji", "orca_v2")  # found through HOM_HAND_PATH
 
 
 def _random_T() -> np.ndarray:
@@ -145,16 +146,20 @@ def test_pusher_turns_the_cylinder_away_from_the_palm(tmp_path):
 
 
 @pytest.mark.slow
-def test_pin_pusher_custom_b(tmp_path):
-    """The issue's checks on custom B: success, tripod, not dropped, two cycles."""
+@pytest.mark.parametrize("hand", ["custom_b", "wuji"])
+def test_pin_pusher_passes(tmp_path, hand, request):
+    """The issue's checks: success, tripod, not dropped, two cycles (push and pull)."""
     from hom.experiments import pin_pusher
     from hom.hands.search import load_hand
 
-    res = pin_pusher.run(load_hand("custom_b"), tmp_path, progress=False)
+    if hand in VENDOR:
+        request.getfixturevalue("hands_dir")  # skips without the vendor data
+    res = pin_pusher.run(load_hand(hand), tmp_path, progress=False)
     m = res.metrics
     assert (tmp_path / "pin-pusher-snapshots.png").stat().st_size > 0
     assert (tmp_path / "pin-pusher.png").stat().st_size > 0
-    assert m["rotation_push_deg"] >= 20.0 and m["rotation_pull_deg"] >= 12.0
+    assert m["rotation_push_deg"] >= pin_pusher.MIN_CYCLE_DEG
+    assert m["rotation_pull_deg"] >= pin_pusher.MIN_CYCLE_DEG
     assert m["cycles"] == 2
     assert m["tripod"] and not m["dropped"]
     assert m["max_slide_speed_mps"] is not None
@@ -163,13 +168,16 @@ def test_pin_pusher_custom_b(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("hand", ["custom_a", "wuji", "orca_v2"])
-@pytest.mark.xfail(reason="issue 4 open: finger 3 cannot reach (custom_a, orca_v2: no pregrasp "
-                   "places it; wuji: its DIP at its limit stalls the push from below)",
+@pytest.mark.parametrize("hand", ["custom_a", "orca_v2"])
+@pytest.mark.xfail(reason="issue 4 open: custom_a drops the cylinder (its middle finger reaches "
+                   "below the pinch only at its abduction limit); orca_v2's middle finger "
+                   "cannot get in front of its index, and its pushes stall at 10-12 deg",
                    strict=True)
-def test_pin_pusher_other_hands(tmp_path, hand):
+def test_pin_pusher_other_hands(tmp_path, hand, request):
     from hom.experiments import pin_pusher
     from hom.hands.search import load_hand
 
+    if hand in VENDOR:
+        request.getfixturevalue("hands_dir")
     res = pin_pusher.run(load_hand(hand), tmp_path, progress=False)
     assert res.success, res.notes

@@ -166,11 +166,9 @@ def stalled(o: Observation, ph: Steered) -> bool:
 
 
 PUSH = FingerCommand("pusher", force=PUSH_DEPTH, zero_weights=("roll",))
-# Touching: a deeper reference penetration (5 N at 2 mm) until contact is made. Under a force
-# command the normal belongs to the impedance controller, and at the push's 2 N the last
-# 2-3 mm can take longer than the phase (wuji: 1.6 mm/s); the push then starts at 2 N.
-TOUCH_DEPTH = 0.02
-TOUCH = FingerCommand("pusher", force=TOUCH_DEPTH, zero_weights=("roll",))
+# Touching: the push's own force; until contact the controller releases the pusher's normal
+# to it (hom.sim.controller), so it closes the last millimetres at the push's 2 N.
+TOUCH = PUSH
 
 
 def cycle(tag: str, lever: float, with_return: bool = True) -> list[Phase]:

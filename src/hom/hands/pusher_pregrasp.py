@@ -43,7 +43,7 @@ from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "7"  # bump when the solver changes (cache key)
+VERSION = "8"  # bump when the solver changes (cache key)
 # Weight of the pinch's normal terms over the pusher's: a pinch that is less than antipodal
 # lets the cylinder shift in the pick (wuji: 25 mm), and finger 3 then misses it.
 PINCH_FIRST = 3.0
@@ -243,16 +243,23 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         return least_squares(res, np.clip(seed, lo3, hi3), bounds=(lo3, hi3), diff_step=1e-4,
                              max_nfev=200).x
 
+    body3 = plant.GetBodyByName(f3.body, info.hand)
+
     def back_off(q_touch: np.ndarray) -> np.ndarray:
         """Finger 3 where its pressing point, moved straight back along the normal, is
-        ``pusher_clearance`` from the cylinder: the approach is that line reversed."""
+        ``pusher_clearance`` from the cylinder, its distal link turned as when pressing: the
+        approach (the planner keeps the relative orientation) is that line reversed."""
         wt = witness_pair(set_z(best.x, q_touch), ids3, obj_ids)
         target = wt.p_W1 - wt.n_W * (req.pusher_clearance - wt.distance)
+        R_touch = plant.EvalBodyPoseInWorld(pctx, body3).rotation().matrix()
 
         def res(q3):
             w = witness_pair(set_z(best.x, q3), ids3, obj_ids)
+            dR = R_touch.T @ plant.EvalBodyPoseInWorld(pctx, body3).rotation().matrix()
+            rot = 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
             return np.concatenate([[100.0 * (w.distance - req.pusher_clearance)],
-                                   100.0 * (w.p_W1 - target), 0.05 * (q3 - q_touch)])
+                                   100.0 * (w.p_W1 - target), 3.0 * rot,
+                                   0.05 * (q3 - q_touch)])
 
         return least_squares(res, q_touch, bounds=(lo3, hi3), diff_step=1e-4, max_nfev=200).x
 

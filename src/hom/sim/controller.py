@@ -763,11 +763,14 @@ class HomController(LeafSystem):
         theta_ref = theta_ref_new
         tau_extra = self._zeros_h
         if imp:
-            # Pinch and tripod fingers regulate their normal force; a pusher drives the object
-            # kinematically (eq. 3) with the impedance force on top.
+            # Pinch and tripod fingers regulate their normal force; a pusher in contact drives
+            # the object kinematically (eq. 3) with the impedance force on top. A pusher not
+            # yet in contact is released too: its force, not the position loop holding
+            # v_sep = 0, closes the last millimetres (held, it stopped 2-3 mm short).
             self._release_normal({k: v_ for k, v_ in imp.items()
-                                  if cmd.finger(k).mode in ("pinch", "tripod")}, theta,
-                                 theta_ref)
+                                  if cmd.finger(k).mode in ("pinch", "tripod")
+                                  or (cmd.finger(k).mode == "pusher" and not rec.contact[k])},
+                                 theta, theta_ref)
             tau_extra = self._impedance(imp, forces)
         # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
         M = plant.CalcMassMatrix(ctx)
