@@ -20,7 +20,9 @@ that
 
 ``reach`` reports, for the two places experiment 3 pushes from (the lever arm below the pinch
 line, and ``above`` over it, with the pinch and the palm as solved), how close finger 3's best
-configuration comes to pressing there: (distance, lever arm, n3 . push direction).
+configuration found by a local solve comes to pressing there: (distance, lever arm,
+n3 . push direction). The place above is a check only: experiment 3 slides finger 3 there over
+the cylinder, which reached it on hands where this local solve does not (custom_b, wuji).
 Cached by the hand's config, the cylinder and the request, like the tool pregrasp.
 """
 
@@ -43,11 +45,10 @@ from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "8"  # bump when the solver changes (cache key)
+VERSION = "9"  # bump when the solver changes (cache key)
 # Weight of the pinch's normal terms over the pusher's: a pinch that is less than antipodal
 # lets the cylinder shift in the pick (wuji: 25 mm), and finger 3 then misses it.
 PINCH_FIRST = 3.0
-ACCEPT_ABOVE = 0.05  # least-squares cost the reach above the pinch may add
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,8 @@ class PusherPinchRequest:
     pusher_clearance: float = 0.008  # m, finger 3 to the cylinder
     grasp_below_top: float = 0.022  # m, the pinch line below the cylinder's top
     below: float = 0.03  # m, finger 3's witness point below the pinch line
-    above: float = 0.012  # m, where it must also reach above the pinch line (the other side)
-    press: float = 0.001  # m, the penetration finger 3 must reach at both places
+    above: float = 0.012  # m, the check's place above the pinch line (the other side)
+    press: float = 0.001  # m, the penetration finger 3 must reach
     finger_clearance: float = 0.004  # m, finger 3 to fingers 1 and 2
     table_clearance: float = 0.01  # m, any hand geometry to the table
     joint_margin: float = 0.15  # rad, solved joints inside their limits (at most 10 % of range)
@@ -186,9 +187,6 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
             res.append(60.0 * max(0.0, req.clearance - min_distance(query, other_ids, obj_ids)))
         res.extend(0.02 * (z[:nv] - healthy[var_idx]))
         res.extend(0.05 * z[nv + 3:nv + 6])
-        # The same pinch and palm must let finger 3 press above the pinch line too (the pull).
-        if len(z) > nv + 6:
-            res += pusher_terms(set_z(z, z[nv + 6:]), mid, d, -req.above, -req.press)
         return np.array(res)
 
     # Joints kept ``joint_margin`` inside their limits: the push and the press move them on.
@@ -196,8 +194,8 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
     lo_v, hi_v = (lower + margin)[var_idx], (upper - margin)[var_idx]
     lo3, hi3 = lo_v[nv - n3:], hi_v[nv - n3:]
     span = np.array([0.06, 0.06, 0.06, 0.8, 0.8, 0.8])
-    lb = np.concatenate([lo_v, -span, lo3])
-    ub = np.concatenate([hi_v, span, hi3])
+    lb = np.concatenate([lo_v, -span])
+    ub = np.concatenate([hi_v, span])
     # Seeds: finger 3 abducted toward finger 2 and curled more or less.
     f3_idx = np.arange(nv - n3, nv)
     seeds = []
@@ -205,29 +203,19 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         z0 = np.concatenate([q_start[var_idx], np.zeros(6)])
         z0[f3_idx[1:]] = np.clip(z0[f3_idx[1:]] * curl, lo3[1:], hi3[1:])
         z0[f3_idx[0]] += abd
-        seeds.append(np.clip(np.concatenate([z0, z0[f3_idx] * 1.3]), lb, ub))
+        seeds.append(np.clip(z0, lb, ub))
 
-    def solve(m: int):
-        best = None
-        for z0 in seeds:
-            wn[0] = 0.5
-            s = least_squares(residuals, z0[:m], bounds=(lb[:m], ub[:m]), diff_step=1e-4,
-                              max_nfev=200)
-            for w in (1.5, 3.0, 8.0):
-                wn[0] = w
-                s = least_squares(residuals, s.x, bounds=(lb[:m], ub[:m]), diff_step=1e-4,
-                                  max_nfev=150)
-            if best is None or s.cost < best.cost:
-                best = s
-            if best.cost < 2e-3:
-                break
-        return best
-
-    # With finger 3's configuration above the pinch, and without it; both places if that
-    # costs the rest little (ACCEPT_ABOVE), else the push from below (``reach`` then says how
-    # close finger 3 comes above).
-    both, below_only = solve(len(lb)), solve(nv + 6)
-    best = both if both.cost < below_only.cost + ACCEPT_ABOVE else below_only
+    best = None
+    for z0 in seeds:
+        wn[0] = 0.5
+        s = least_squares(residuals, z0, bounds=(lb, ub), diff_step=1e-4, max_nfev=200)
+        for w in (1.5, 3.0, 8.0):
+            wn[0] = w
+            s = least_squares(residuals, s.x, bounds=(lb, ub), diff_step=1e-4, max_nfev=150)
+        if best is None or s.cost < best.cost:
+            best = s
+        if best.cost < 2e-3:
+            break
     query = set_z(best.x)
     w1, w2, _, mid, d = terms(query)
     q_touch = best.x[f3_idx].copy()
@@ -267,13 +255,11 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         wq = witness_pair(set_z(best.x, q3), ids3, obj_ids)
         return float(wq.distance), float((mid - wq.p_W0) @ up), float(wq.n_W @ d)
 
-    # The start: finger 3 backed off to ``pusher_clearance`` near where it presses, so the
-    # approach along its normal ends there. The check: it can also press above the pinch.
-    q_above = best.x[nv + 6:] if len(best.x) > nv + 6 else \
-        finger3(-req.above, -req.press, q_touch * 1.3, 0.02)
+    # The start: finger 3 backed off from where it presses (the approach ends there). The
+    # check: a local solve for pressing above the pinch (experiment 3 slides there instead).
+    q_above = finger3(-req.above, -req.press, q_touch * 1.3, 0.02)
     reach = (where(q_touch), where(q_above))
     best.x[f3_idx] = back_off(q_touch)
-    best.x = best.x[:nv + 6]
     query = set_z(best.x)
     w1, w2, w3, mid, d = terms(query)
     query = set_z(best.x)
