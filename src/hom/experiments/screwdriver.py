@@ -117,10 +117,29 @@ def loosen_steer(o: Observation, ph: Phase) -> Command:
 
 def align_steer(o: Observation, ph: Phase) -> Command:
     """Finger 2 turns the tool about the pinch axis toward vertical: ``s`` proportional to the
-    signed tilt about M's x, capped at the paper's 40 deg/s step."""
+    signed tilt about M's x, capped at the paper's 40 deg/s step. The palm levels the pinch
+    axis meanwhile (turning about the horizontal normal to it): with the axis sloped, the
+    tool hangs off vertical by the slope whatever ``s`` does (wuji: 16.6 deg)."""
     a = float(o.extra.get("tilt_about_pinch", 0.0))
     s = float(np.clip(-4.0 * a, -ANGULAR_STEP, ANGULAR_STEP))
-    return _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS, s=s)
+    return _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS, s=s,
+                palm_twist=level_pinch_twist(o))
+
+
+def level_pinch_twist(o: Observation) -> np.ndarray:
+    """The palm body twist that levels the pinch axis ``x_M``: rotation about the horizontal
+    ``h = z x x_M`` (a positive turn lowers ``x_M``'s upward part) at twice its slope
+    (``pinch_incline``, rad/s), capped at 40 deg/s."""
+    x = np.array([o.extra.get(f"pinch_axis_{c}", np.nan) for c in "xyz"])
+    if o.palm_pose is None or not np.all(np.isfinite(x)):
+        return np.zeros(6)
+    h = np.cross([0.0, 0.0, 1.0], x)
+    n = np.linalg.norm(h)
+    if n < 1e-6:
+        return np.zeros(6)
+    rate = float(np.clip(2.0 * np.arcsin(np.clip(x[2], -1.0, 1.0)), -ANGULAR_STEP,
+                         ANGULAR_STEP))
+    return np.concatenate([o.palm_pose[:3, :3].T @ (rate * h / n), np.zeros(3)])
 
 
 def retract_steer(sign: float) -> Callable:
@@ -154,7 +173,8 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
     near2 = lambda o: o.distances[PUSHER] < 0.0035  # noqa: E731
     touch2 = lambda o: o.in_contact[PUSHER]  # noqa: E731
     upright = lambda o: (o.t_phase > 0.3  # noqa: E731
-                         and abs(o.extra.get("tilt_about_pinch", 1.0)) < np.deg2rad(ALIGNED_DEG))
+                         and abs(o.extra.get("tilt_about_pinch", 1.0)) < np.deg2rad(ALIGNED_DEG)
+                         and abs(o.extra.get("pinch_incline", 1.0)) < np.deg2rad(ALIGNED_DEG))
     on_table = lambda o: tip_height(o) < TIP_CONTACT  # noqa: E731
     grip = _pinch(GRIP_DEPTH)
     phases: list[Phase] = [
@@ -175,7 +195,8 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
               until_name="finger 2 touches"),
         Steered("align", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 4.0,
                 until=lambda o: touch2(o) and upright(o),
-                until_name=f"finger 2 in contact, within {ALIGNED_DEG} deg of vertical",
+                until_name=f"finger 2 in contact, within {ALIGNED_DEG} deg of vertical about "
+                "the pinch axis, which is level",
                 steer=align_steer),
         Phase("regrip", _cmd(grip, PRESS), 0.3),
         Phase("descend", _cmd(grip, PRESS, palm_twist=_palm_up(R_WP, -DESCEND_SPEED)),

@@ -540,8 +540,10 @@ class HomController(LeafSystem):
     def _pinch_observations(self, T_PB0, witness, X_WO, X_WP, plan: _Plan) -> dict:
         """Events of a pin-pusher: the rotation about the pinch axis, where the pusher is.
 
-        ``pinch_angle`` (rad, about M's x since M was set) and ``pusher_side`` (the pusher's
-        side of the pinch axis, eq. 3's M) while M exists. While a pinch holds and a free or
+        ``pinch_angle`` (rad, about M's x since M was set), ``pusher_side`` (the pusher's
+        side of the pinch axis, eq. 3's M), ``tilt_about_pinch``, ``pinch_incline`` (M's x
+        from the horizontal, rad) and ``pinch_axis_x/y/z`` (M's x, world) while M exists.
+        While a pinch holds and a free or
         pusher finger ``k`` is commanded, :func:`hom.subassembly.pusher_guidance` about the
         pinch axis (M's, or before M the line between the pinch fingers' closest points),
         as ``{key}_{k}``: ``along`` (n . x_M), ``facing``, ``below``, ``side``,
@@ -557,9 +559,13 @@ class HomController(LeafSystem):
             if k is not None:
                 wk = witness[k]
                 out["pusher_side"] = float(np.sign(cross3(x, wk.p_W0 - o) @ wk.n_W))
-            # The object's long axis from the vertical, signed about M's x (0: upright).
+            # The object's long axis from the vertical, signed about M's x (0: upright), and
+            # the pinch axis's own slope (0: level; only then can s alone set the object
+            # upright).
             z_O, up = X_WO[:3, 2], np.array([0.0, 0.0, 1.0])
             out["tilt_about_pinch"] = float(np.arctan2(cross3(up, z_O) @ x, up @ z_O))
+            out["pinch_incline"] = float(np.arcsin(min(1.0, max(-1.0, float(x[2])))))
+            out["pinch_axis_x"], out["pinch_axis_y"], out["pinch_axis_z"] = x.tolist()
         else:
             pair = plan.pinch
             if len(pair) < 2:
