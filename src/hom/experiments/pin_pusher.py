@@ -36,6 +36,7 @@ from hom.experiments.common import (
     Result,
     execute,
     plot_tracking,
+    profile_summary,
     step_magnitude,
     timed_out_phases,
 )
@@ -245,6 +246,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                            "below_mm": round(pp.below * 1e3, 1)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in r.controller.timeline.transitions]
     metrics["build_s"] = round(build_s, 2)
+    metrics["profile"] = profile_summary(log, wall)
     metrics["controller_update_median_ms"] = float(np.median([x.update_s for x in log]) * 1e3)
     res = Result(NAME, config.name, ok, sim_time, wall, metrics, notes)
     res.write(out)

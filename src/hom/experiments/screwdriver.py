@@ -31,6 +31,7 @@ from hom.experiments.common import (
     LINEAR_STEP,
     Result,
     execute,
+    profile_summary,
     timed_out_phases,
 )
 from hom.experiments.pin_pusher import Steered
@@ -276,6 +277,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                            "table_clearance_mm": round(tp.table_clearance * 1e3, 2)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in ex.run.controller.timeline.transitions]
     metrics["build_s"] = round(ex.build_s, 2)
+    metrics["profile"] = profile_summary(log, ex.wall_s)
     metrics["controller_update_median_ms"] = float(np.median([x.update_s for x in log]) * 1e3)
     res = Result(NAME, config.name, ok, ex.sim_time_s, ex.wall_s, metrics, notes)
     res.write(out)
