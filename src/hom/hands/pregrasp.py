@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
-from scipy.optimize import least_squares
 
 from hom.hands.config import HandConfig
+from hom.hands.pregrasp_scene import continuation_solve
 from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
@@ -167,23 +167,14 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
 
     lb = np.concatenate([lower[var_idx], c0 - 0.15])
     ub = np.concatenate([upper[var_idx], c0 + 0.15])
-    sol = None
-    # A few starts: the cylinder nearer the fingertips or the palm, fingers more or less curled.
+    # A few starts: the cylinder nearer the fingertips or the palm, fingers more or less curled;
+    # continuation from the feasible pinch to antipodal, horizontal normals.
+    seeds = []
     for dn, df, curl in ((0.0, 0.0, 1.0), (0.015, 0.0, 1.0), (0.0, 0.02, 1.0), (0.015, 0.02, 1.4),
                          (0.03, 0.0, 1.4), (-0.01, 0.01, 0.7)):
         q_seed = np.clip(healthy[var_idx] * curl, lower[var_idx], upper[var_idx])
-        z0 = np.concatenate([q_seed, c0 + n_p * dn + x_f * df])
-        wn[0] = 0.5
-        s = least_squares(residuals, np.clip(z0, lb, ub), bounds=(lb, ub), diff_step=1e-4,
-                          max_nfev=200)
-        # Continuation: from the feasible pinch, insist on antipodal, horizontal normals.
-        for w in (1.5, 3.0):
-            wn[0] = w
-            s = least_squares(residuals, s.x, bounds=(lb, ub), diff_step=1e-4, max_nfev=150)
-        if sol is None or s.cost < sol.cost:
-            sol = s
-        if sol.cost < 2e-3:
-            break
+        seeds.append(np.concatenate([q_seed, c0 + n_p * dn + x_f * df]))
+    sol = continuation_solve(residuals, seeds, lb, ub, wn, weights=(1.5, 3.0))
     wn[0] = 3.0
     q, c = unpack(sol.x)
     kin.set(q, RigidTransform(R_PO, c))

@@ -40,7 +40,7 @@ from hom.cache import content_key, entry_dir
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
 from hom.hands.pregrasp import _Kin, palm_directions
-from hom.hands.pregrasp_scene import hand_geometry, joint_ranges
+from hom.hands.pregrasp_scene import continuation_solve, hand_geometry, joint_ranges
 from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
@@ -205,17 +205,7 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         z0[f3_idx[0]] += abd
         seeds.append(np.clip(z0, lb, ub))
 
-    best = None
-    for z0 in seeds:
-        wn[0] = 0.5
-        s = least_squares(residuals, z0, bounds=(lb, ub), diff_step=1e-4, max_nfev=200)
-        for w in (1.5, 3.0, 8.0):
-            wn[0] = w
-            s = least_squares(residuals, s.x, bounds=(lb, ub), diff_step=1e-4, max_nfev=150)
-        if best is None or s.cost < best.cost:
-            best = s
-        if best.cost < 2e-3:
-            break
+    best = continuation_solve(residuals, seeds, lb, ub, wn)
     query = set_z(best.x)
     w1, w2, _, mid, d = terms(query)
     q_touch = best.x[f3_idx].copy()

@@ -25,12 +25,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
-from scipy.optimize import least_squares
 
 from hom.cache import content_key, entry_dir
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
-from hom.hands.pregrasp_scene import hand_geometry, joint_ranges
+from hom.hands.pregrasp_scene import continuation_solve, hand_geometry, joint_ranges
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
@@ -164,20 +163,12 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     span = np.array([0.12, 0.12, 0.12, 0.6, 0.6, 0.6])
     lb = np.concatenate([lower[var_idx], p0 - span])
     ub = np.concatenate([upper[var_idx], p0 + span])
-    best = None
+    seeds = []
     for dz, curl in ((0.0, 1.0), (0.01, 1.3), (-0.01, 0.8), (0.02, 1.6)):
         seed = np.clip(q_start[var_idx] * curl, lower[var_idx], upper[var_idx])
         dp = np.concatenate([R_WP.inverse().multiply([0, 0, dz]), np.zeros(3)])
-        z0 = np.clip(np.concatenate([seed, p0 + dp]), lb, ub)
-        wn[0] = 0.5
-        s = least_squares(residuals, z0, bounds=(lb, ub), diff_step=1e-4, max_nfev=200)
-        for w in (1.5, 3.0, 8.0):
-            wn[0] = w
-            s = least_squares(residuals, s.x, bounds=(lb, ub), diff_step=1e-4, max_nfev=150)
-        if best is None or s.cost < best.cost:
-            best = s
-        if best.cost < 2e-3:
-            break
+        seeds.append(np.concatenate([seed, p0 + dp]))
+    best = continuation_solve(residuals, seeds, lb, ub, wn)
     query = set_z(best.x)
     w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
     X_WP = plant.EvalBodyPoseInWorld(pctx, info.palm_body)
