@@ -63,3 +63,17 @@ def continuation_solve(residuals, seeds, lb, ub, wn: list, weights=(1.5, 3.0, 8.
         if best.cost < good:
             break
     return best
+
+
+def pregrasp_at(info, pctx, X_WO, q_hand: np.ndarray):
+    """The :class:`hom.hands.config.Pregrasp` of the scene's current state: ``q_hand`` (over
+    ``info.hand_joint_names``) and the palm's pose in the object frame ``X_WO``."""
+    from hom.hands.config import Pregrasp
+
+    X_WP = info.plant.EvalBodyPoseInWorld(pctx, info.palm_body)
+    X_OP = X_WO.inverse().multiply(X_WP)
+    return Pregrasp(joints={n: float(round(v, 5))
+                            for n, v in zip(info.hand_joint_names, q_hand, strict=True)},
+                    palm_xyz=tuple(float(round(v, 6)) for v in X_OP.translation()),
+                    palm_rpy=tuple(float(round(v, 6))
+                                   for v in X_OP.rotation().ToRollPitchYaw().vector()))

@@ -40,7 +40,12 @@ from hom.cache import content_key, entry_dir
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
 from hom.hands.pregrasp import _Kin, palm_directions
-from hom.hands.pregrasp_scene import continuation_solve, hand_geometry, joint_ranges
+from hom.hands.pregrasp_scene import (
+    continuation_solve,
+    hand_geometry,
+    joint_ranges,
+    pregrasp_at,
+)
 from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
@@ -252,15 +257,9 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
     best.x[f3_idx] = back_off(q_touch)
     query = set_z(best.x)
     w1, w2, w3, mid, d = terms(query)
-    query = set_z(best.x)
-    X_WP = plant.EvalBodyPoseInWorld(pctx, info.palm_body)
-    X_OP = X_WO.inverse().multiply(X_WP)
     qh = q_start.copy()
     qh[var_idx] = best.x[: len(var_idx)]
-    pre = Pregrasp(joints={n: float(round(v, 5)) for n, v in zip(names, qh, strict=True)},
-                   palm_xyz=tuple(float(round(v, 6)) for v in X_OP.translation()),
-                   palm_rpy=tuple(float(round(v, 6))
-                                  for v in X_OP.rotation().ToRollPitchYaw().vector()))
+    pre = pregrasp_at(info, pctx, X_WO, qh)
     return PusherPregrasp(pre, (float(w1.distance), float(w2.distance), float(w3.distance)),
                           float(w1.n_W @ w2.n_W), float(w3.n_W @ d),
                           float((mid - w3.p_W0) @ up),

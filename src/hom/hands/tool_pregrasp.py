@@ -29,7 +29,12 @@ from pydrake.systems.framework import DiagramBuilder
 from hom.cache import content_key, entry_dir
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
-from hom.hands.pregrasp_scene import continuation_solve, hand_geometry, joint_ranges
+from hom.hands.pregrasp_scene import (
+    continuation_solve,
+    hand_geometry,
+    joint_ranges,
+    pregrasp_at,
+)
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
@@ -171,14 +176,9 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     best = continuation_solve(residuals, seeds, lb, ub, wn)
     query = set_z(best.x)
     w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
-    X_WP = plant.EvalBodyPoseInWorld(pctx, info.palm_body)
-    X_OP = X_WO.inverse().multiply(X_WP)
     qh = q_start.copy()
     qh[var_idx] = best.x[: len(var_idx)]
-    pre = Pregrasp(joints={n: float(round(v, 5)) for n, v in zip(names, qh, strict=True)},
-                   palm_xyz=tuple(float(round(v, 6)) for v in X_OP.translation()),
-                   palm_rpy=tuple(float(round(v, 6))
-                                  for v in X_OP.rotation().ToRollPitchYaw().vector()))
+    pre = pregrasp_at(info, pctx, X_WO, qh)
     return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
                         float(min_distance(query, hand_ids, table_ids)),
                         float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0,
