@@ -1,24 +1,27 @@
 """Experiment 3 (Results C): rotate the cylinder about the pinch axis, then a tripod grasp.
 
 Fingers 1 and 2 pick the cylinder up in a pinch (as in experiment 2, with ``w_spin`` zero
-so the object can turn between them: the pinch acts as a revolute joint). Finger 3 becomes
-a pusher, the pinch's actuator: its object twist reference is eq. 3 with the single scalar
-``s``.
+so the object can turn between them: the pinch acts as a revolute joint), from the pusher
+pregrasp (:mod:`hom.hands.pusher_pregrasp`: finger 3 already below the pinch on the palm
+side). The pinch then eases (``ROT_DEPTH``) so that gravity can swing the cylinder back
+against its torsional friction. Finger 3 becomes a pusher, the pinch's actuator: its object
+twist reference is eq. 3 with the single scalar ``s``.
 
-1. *place*: finger 3, free, slides around the cylinder at a constant distance (``v_slide``
+1. *place*: finger 3, free, slides over the cylinder at a constant distance (``v_slide``
    references steered by the observations ``facing_3``, ``below_3`` of
-   :func:`hom.subassembly.pusher_guidance`) until its normal is across the pinch axis, on the
-   palm side and below the pinch (a lever arm); then it approaches and touches;
+   :func:`hom.subassembly.pusher_guidance`) until its normal is across the pinch axis on
+   the palm side, at the lever arm ``BELOW`` under the pinch; it approaches and touches;
 2. *push*: ``s`` = 40 deg/s (signed by ``pusher_side``, into the finger) until the rotation
-   about the pinch axis reaches ``PUSH_DEG`` (or the time limit: the finger ran out of reach);
+   about the pinch axis reaches ``PUSH_DEG`` or stalls in contact (the finger out of reach);
 3. *return*: ``s`` negated; finger 3 keeps contact while the cylinder swings back under
    gravity to near vertical;
-4. *release* and *place* on the far side; *pull*: it turns the cylinder toward the palm
-   and lets it return (the second cycle);
+4. *release*, *place* on the other side of the pinch axis (``ABOVE`` over it, still on the
+   palm side: no hand reaches the far side with the pinch fixed), and the same push turns
+   the cylinder toward the palm; it returns (the second cycle);
 5. finger 3 switches sides again, pushes, and the three fingers form a **tripod** grasp.
 
-Phases change on events (contact made or lost, angle reached, side switched), with time
-limits so a hand that cannot reach still ends the run.
+Phases change on events (contact made or lost, angle reached, a stall, the lever arm
+reached), with time limits so a hand that cannot reach still ends the run.
 """
 
 from __future__ import annotations
@@ -59,7 +62,7 @@ BELOW = 0.03  # m, finger 3's lever arm below the pinch axis (push away from the
 ABOVE = 0.012  # m, its lever arm above the pinch axis (the other side: toward the palm)
 PLACED_TOL = 0.004  # m, how close to the wanted lever arm a placed finger is
 FACING = 0.7  # n3 . (push direction) wanted before approaching
-STALL_S = 0.4  # s without STALL_DEG of rotation ends a push or a return
+STALL_S = 0.4  # s in contact without STALL_DEG of rotation ends a push
 STALL_DEG = 1.0
 
 

@@ -40,6 +40,7 @@ from hom.hands.config import HandConfig
 from hom.hands.tool_pregrasp import ToolPinchRequest, tool_pregrasp
 from hom.objects.rest import OnRest
 from hom.objects.screwdriver import ScrewdriverSpec
+from hom.spatial import cross3
 
 NAME = "screwdriver"
 PAIR = (1, 3)
@@ -134,7 +135,7 @@ def level_pinch_twist(o: Observation) -> np.ndarray:
     x = np.array([o.extra.get(f"pinch_axis_{c}", np.nan) for c in "xyz"])
     if o.palm_pose is None or not np.all(np.isfinite(x)):
         return np.zeros(6)
-    h = np.cross([0.0, 0.0, 1.0], x)
+    h = cross3((0.0, 0.0, 1.0), x)
     n = np.linalg.norm(h)
     if n < 1e-6:
         return np.zeros(6)

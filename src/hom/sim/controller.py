@@ -543,9 +543,9 @@ class HomController(LeafSystem):
         ``pinch_angle`` (rad, about M's x since M was set), ``pusher_side`` (the pusher's
         side of the pinch axis, eq. 3's M), ``tilt_about_pinch``, ``pinch_incline`` (M's x
         from the horizontal, rad) and ``pinch_axis_x/y/z`` (M's x, world) while M exists.
-        While a pinch holds and a free or
-        pusher finger ``k`` is commanded, :func:`hom.subassembly.pusher_guidance` about the
-        pinch axis (M's, or before M the line between the pinch fingers' closest points),
+        While a pinch holds and a free or pusher finger ``k`` is commanded,
+        :func:`hom.subassembly.pusher_guidance` about the pinch axis (M's, or before M the
+        line between the pinch fingers' closest points),
         as ``{key}_{k}``: ``along`` (n . x_M), ``facing``, ``below``, ``side``,
         ``to_push_y/z``, ``down_y/z``. Costs one 3x3 frame per such finger.
         """
