@@ -158,6 +158,7 @@ def test_pin_pusher_passes(tmp_path, hand, request):
     m = res.metrics
     assert (tmp_path / "pin-pusher-snapshots.png").stat().st_size > 0
     assert (tmp_path / "pin-pusher.png").stat().st_size > 0
+    assert (tmp_path / "pin-pusher-finger3.png").stat().st_size > 0
     assert m["rotation_push_deg"] >= pin_pusher.MIN_CYCLE_DEG
     assert m["rotation_pull_deg"] >= pin_pusher.MIN_CYCLE_DEG
     assert m["cycles"] == 2

@@ -261,6 +261,12 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                         v_meas_pusher=np.array([x.v_meas.get(PUSHER, np.zeros(6)) for x in log]))
     plot_tracking(out / f"{NAME}.png", t, ref, meas,
                   f"{config.name}: object pinch velocity V_PM (pusher finger 3)")
+    # The paper's Fig. 3 bottom block also shows the pusher's relative contact velocities:
+    # small linear parts while the cylinder turns mean finger 3 rolls rather than slides.
+    v3 = np.array([x.v_meas.get(PUSHER, np.full(6, np.nan)) for x in log])
+    r3 = np.array([x.v_ref.get(PUSHER, np.full(6, np.nan)) for x in log])
+    plot_tracking(out / f"{NAME}-finger3.png", t, r3, v3,
+                  f"{config.name}: finger 3 relative contact velocity V_L0L1")
     return res
 
 
