@@ -23,7 +23,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from hom.hands.config import HandConfig
-from hom.hands.pregrasp_scene import continuation_solve
+from hom.hands.pregrasp_scene import continuation_solve, hand_geometry, joint_ranges
 from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
@@ -107,12 +107,7 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
     kin = _Kin(config, cylinder, hand_path)
     info = kin.info
     names = info.hand_joint_names
-    lower = np.array([kin.plant.GetJointByName(n, info.hand).position_lower_limits()[0]
-                      for n in names])
-    upper = np.array([kin.plant.GetJointByName(n, info.hand).position_upper_limits()[0]
-                      for n in names])
-    healthy = np.array([config.healthy.get(n, 0.0) for n in names])
-    healthy = np.clip(healthy, lower, upper)
+    lower, upper, healthy, _ = joint_ranges(info, config)
     x_f, n_p = palm_directions(kin, config, healthy)
     up = -x_f  # fingers point down: the cylinder's axis (bottom→top) is the palm's -x_f
     x_o = n_p - up * (n_p @ up)
@@ -123,16 +118,7 @@ def suggest_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
     pos = {n: i for i, n in enumerate(names)}
     var_idx = np.array([pos[j] for j in (*f1.joints, *f2.joints)])
     ids1, ids2 = finger_geometries(info, f1.body), finger_geometries(info, f2.body)
-    pinch_bodies = {f1.body, f2.body}
-    welded = set()
-    for b in pinch_bodies:
-        for wb in kin.plant.GetBodiesWeldedTo(kin.plant.GetBodyByName(b, info.hand)):
-            welded.add(wb.name())
-    other_ids = []
-    for bi in kin.plant.GetBodyIndices(info.hand):
-        body = kin.plant.get_body(bi)
-        if body.name() not in welded:
-            other_ids.extend(kin.plant.GetCollisionGeometriesForBody(body))
+    _, other_ids = hand_geometry(info, (f1.body, f2.body))
 
     # Initial guess: the cylinder centre between fingertips 1 and 2 at the healthy pose.
     kin.set(healthy, RigidTransform([10.0, 10.0, 10.0]))
