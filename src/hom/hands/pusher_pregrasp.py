@@ -36,10 +36,10 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 from scipy.optimize import least_squares
 
+from hom import subassembly
 from hom.cache import content_key, entry_dir
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
-from hom.hands.pregrasp import _Kin, palm_directions
 from hom.hands.pregrasp_scene import (
     continuation_solve,
     hand_geometry,
@@ -152,18 +152,11 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         plant.SetFreeBodyPose(pctx, info.object_body, X_WO)
         return sg.get_query_output_port().Eval(sgctx)
 
-    def palm_normal_W() -> np.ndarray:
-        R = plant.EvalBodyPoseInWorld(pctx, info.palm_body).rotation().matrix()
-        return R @ palm_normal_P
-
-    kin = _Kin(config, cyl, hand_path)
-    _, palm_normal_P = palm_directions(kin, config, healthy)
-
     def push_direction(w1) -> np.ndarray:
-        d = np.cross(up, w1.n_W)  # horizontal, across the pinch axis
-        d -= up * (d @ up)
-        d /= max(np.linalg.norm(d), 1e-9)
-        return d if d @ palm_normal_W() > 0 else -d
+        """Horizontal, across finger 1's normal (the pinch axis), away from the palm: the
+        rule of the controller's observations (:func:`hom.subassembly.push_direction`)."""
+        p_WP = plant.EvalBodyPoseInWorld(pctx, info.palm_body).translation()
+        return subassembly.push_direction(w1.n_W, up, X_WO.translation() - p_WP)
 
     wn = [0.5]
 
