@@ -170,9 +170,6 @@ def stalled(o: Observation, ph: Steered) -> bool:
 
 
 PUSH = FingerCommand("pusher", force=PUSH_DEPTH, zero_weights=("roll",))
-# Touching: the push's own force; until contact the controller releases the pusher's normal
-# to it (hom.sim.controller), so it closes the last millimetres at the push's 2 N.
-TOUCH = PUSH
 
 
 def cycle(tag: str, lever: float, with_return: bool = True) -> list[Phase]:
@@ -194,7 +191,9 @@ def cycle(tag: str, lever: float, with_return: bool = True) -> list[Phase]:
                 until_name=f"finger 3 facing the push direction {where} the pinch",
                 steer=place_steer(lever)),
         Phase(f"approach_{tag}", _cmd(free_in), 1.5, until=near, until_name="finger 3 near"),
-        Phase(f"touch_{tag}", _cmd(TOUCH), 1.0, until=touching, until_name="finger 3 touches"),
+        # Touching at the push's force: until contact the controller releases a pusher's
+        # normal to it (hom.sim.controller), so it closes the last millimetres.
+        Phase(f"touch_{tag}", _cmd(PUSH), 1.0, until=touching, until_name="finger 3 touches"),
         push,
     ]
     if with_return:
