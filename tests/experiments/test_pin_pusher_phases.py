@@ -86,3 +86,42 @@ def test_signed_rotations_and_cycles():
     # The same run mirrored (M's x the other way): the signs follow the first push.
     assert pp._push_sign(-ang, phase) == -1.0
     assert np.degrees(pp._turned(-ang, phase, "push_2", 1.0)) == pytest.approx(21.0)
+
+
+def test_lever_arm_is_below_or_where_the_pregrasp_presses():
+    assert pp.lever_arm(0.0285) == pytest.approx(pp.BELOW)  # custom_b, wuji: 30 mm
+    # orca_v2's finger 3 presses 53 mm down: it pushes there (within PLACED_TOL), not higher.
+    assert pp.lever_arm(0.0529) == pytest.approx(0.0529 - pp.PLACED_TOL)
+
+
+@pytest.mark.parametrize("lever", [pp.BELOW, 0.045])
+def test_timeline_places_finger_3_at_the_lever_arm(lever):
+    from hom.hands.search import load_hand
+
+    tl = pp.timeline(load_hand("custom_b"), below=lever)
+    place = {ph.name: ph for ph in tl.phases}["place_1"]
+    o = _obs(0.0, 0.0, False, facing=1.0, below=lever)
+    o.distances[3] = pp.PLACE_DISTANCE
+    assert place.until(o)
+    o.extra["below_3"] = lever + 2 * pp.PLACED_TOL
+    assert not place.until(o)
+
+
+class _Entry:
+    def __init__(self, X_WO, T_B0M):
+        self.object_pose, self.pinch_frame = X_WO, T_B0M
+
+
+def test_tilts_from_vertical_about_the_pinch_axis():
+    """A cylinder turned by a about the pinch axis (world x, level) tilts a from vertical; a
+    tilt along the pinch axis (about y) is not counted; no M, no tilt."""
+    from hom.spatial import make_T, rotation_from_rpy
+
+    T_B0M = np.eye(4)  # M's x along the body x
+    log = [_Entry(make_T(rotation_from_rpy([a, 0.0, 0.0]), [0, 0, 0.1]), T_B0M)
+           for a in np.deg2rad([-20.0, 0.0, 15.0])]
+    log.append(_Entry(make_T(rotation_from_rpy([0.0, 0.3, 0.0]), [0, 0, 0.1]), T_B0M))
+    log.append(_Entry(np.eye(4), None))
+    t = pp._tilts(log)
+    np.testing.assert_allclose(np.degrees(t[:4]), [-20.0, 0.0, 15.0, 0.0], atol=1e-9)
+    assert np.isnan(t[4])

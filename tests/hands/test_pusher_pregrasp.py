@@ -58,3 +58,20 @@ def test_missing_finger_is_a_clear_error():
     cfg = load_hand("custom_a")
     with pytest.raises(HomError, match="finger 4"):
         solve_pusher_pregrasp(cfg, request=PusherPinchRequest(pusher=4))
+
+
+def test_pinch_first_where_finger_3_would_cost_the_pinch():
+    """custom_a: the joint solve's compromise with finger 3 leaves its pinch less than
+    antipodal (n1 . n2 = -0.935); finger 3's terms are weighed down until the pinch is kept,
+    and finger 3 starts where that solve put it (clear of the cylinder, not pressing)."""
+    req = PusherPinchRequest()
+    res = solve_pusher_pregrasp(load_hand("custom_a"))
+    assert res.pinch_first
+    d1, d2, d3 = res.distances
+    assert max(abs(d1 - req.clearance), abs(d2 - req.clearance)) <= req.pinch_tol
+    assert res.antipodal <= -req.antipodal_min
+    assert d3 > 0.0
+
+
+def test_no_pinch_first_where_the_pinch_is_kept(solved):
+    assert not solved[1].pinch_first

@@ -10,7 +10,9 @@ twist reference is eq. 3 with the single scalar ``s``.
 1. *place*: finger 3, free, slides over the cylinder at a constant distance (``v_slide``
    references steered by the observations ``facing_3``, ``below_3`` of
    :func:`hom.subassembly.pusher_guidance`) until its normal is across the pinch axis on
-   the palm side, at the lever arm ``BELOW`` under the pinch; it approaches and touches;
+   the palm side, at the lever arm ``BELOW`` under the pinch (or lower, where the pusher
+   pregrasp placed it: a hand whose finger 3 presses only lower down, orca_v2 at 53 mm,
+   would run into its abduction limit pushing higher); it approaches and touches;
 2. *push*: ``s`` = 40 deg/s (signed by ``pusher_side``, into the finger) until the rotation
    about the pinch axis reaches ``PUSH_DEG`` or stalls in contact (the finger out of reach);
 3. *return*: ``s`` negated; finger 3 keeps contact while the cylinder swings back under
@@ -211,7 +213,9 @@ def release(tag: str) -> Phase:
                  1.0, until=lost, until_name="finger 3 clear of the cylinder")
 
 
-def timeline(config: HandConfig) -> Timeline:
+def timeline(config: HandConfig, below: float = BELOW) -> Timeline:
+    """The whole run; ``below``: finger 3's lever arm under the pinch for the pushes away
+    from the palm."""
     pick = pick_phases(config)
     for ph in pick:  # the pinch as a revolute joint: the object may spin between the fingers
         ph.command = Command(fingers={k: FingerCommand(fc.mode, fc.v_ref, fc.force, ("spin",))
@@ -225,8 +229,15 @@ def timeline(config: HandConfig) -> Timeline:
         Phase("tripod_hold", _cmd(tripod, tripod=True, depth=PINCH_DEPTH), 1.0),
     ]
     loosen = Steered("loosen", _cmd(depth=PINCH_DEPTH), LOOSEN_S, steer=loosen_steer)
-    return Timeline([*pick, loosen, *cycle("1", BELOW), release("a"), *cycle("2", -ABOVE),
-                     release("b"), *cycle("3", BELOW, with_return=False), *final])
+    return Timeline([*pick, loosen, *cycle("1", below), release("a"), *cycle("2", -ABOVE),
+                     release("b"), *cycle("3", below, with_return=False), *final])
+
+
+def lever_arm(pregrasp_below: float) -> float:
+    """Finger 3's lever arm for the pushes away from the palm: ``BELOW``, or, if the pusher
+    pregrasp presses lower, ``PLACED_TOL`` above that (the placed band then ends where the
+    pregrasp presses, which the finger reaches with its joints inside their limits)."""
+    return float(max(BELOW, pregrasp_below - PLACED_TOL))
 
 
 SNAPSHOT_PHASES = ("hold", "push_1", "return_1", "place_2", "push_2", "return_2", "push_3",
@@ -236,7 +247,7 @@ SNAPSHOT_PHASES = ("hold", "push_1", "return_1", "place_2", "push_2", "return_2"
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
     pp = pusher_pregrasp(config, hand_path=hand_path)
     config = replace(config, pregrasp=pp.pregrasp)
-    tl = timeline(config)
+    tl = timeline(config, below=lever_arm(pp.below))
     ex = execute(NAME, config, tl, out, hand_path=hand_path, progress=progress,
                  snapshot_phases=SNAPSHOT_PHASES, align_object_to_pinch=PAIR)
     r, log, wall, build_s = ex.run, ex.log, ex.wall_s, ex.build_s
@@ -287,6 +298,12 @@ def pinch_velocity(log):
 def pin_pusher_metrics(log, cyl, tl: Timeline):
     """Rotation per cycle, pinch-velocity tracking, the pusher's sliding, cycles, tripod.
 
+    ``rotation_push_deg`` / ``rotation_pull_deg``: the largest rotation about the pinch axis,
+    away from / toward the palm, in the first / second push, from where the cylinder hung
+    when finger 3 first touched it (M set: the pinch joint's zero); ``tilt_from_vertical_deg``
+    the same from the vertical (they differ where the pinch held the cylinder off vertical);
+    ``turned_per_push_deg`` (and ``cycles``) the rotation from where each push began.
+
     ``rmse_ratio`` is over the rotating phases (push, return), per component of the object
     pinch velocity ``V^b_PM`` divided by the step size (40 deg/s, 20 mm/s);
     ``max_slide_speed_mps`` is finger 3's ``|v_slide|`` in contact while rotating.
@@ -298,10 +315,14 @@ def pin_pusher_metrics(log, cyl, tl: Timeline):
     away = _push_sign(angles, phase)
     turned = {tag: _turned(angles, phase, f"push_{tag}", away * (-1.0 if tag == "2" else 1.0))
               for tag in ("1", "2", "3")}
-    for key, name, sign in (("rotation_push_deg", "push_1", away),
-                            ("rotation_pull_deg", "push_2", -away)):
+    tilts = _tilts(log)
+    m["tilt_from_vertical_deg"] = {}
+    for key, name, sign in (("push", "push_1", away), ("pull", "push_2", -away)):
         sel = phase == name
-        m[key] = float(np.degrees((sign * angles[sel]).max())) if sel.any() else 0.0
+        m[f"rotation_{key}_deg"] = float(np.degrees((sign * angles[sel]).max())) if sel.any() \
+            else 0.0
+        m["tilt_from_vertical_deg"][key] = (round(float(np.degrees(np.nanmax(sign * tilts[sel]))),
+                                                  2) if sel.any() else None)
     m["turned_per_push_deg"] = {tag: round(float(np.degrees(v)), 2) for tag, v in turned.items()}
     rotating = np.array([p.startswith(("push_", "return_")) for p in phase])
     m["rmse_ratio"] = {}
@@ -348,6 +369,22 @@ def _angles(log):
         if R0 is None or frame is not x.pinch_frame and not np.allclose(frame, x.pinch_frame):
             R0, frame = R_WM, x.pinch_frame
         out.append(float(log_so3(R0.T @ R_WM)[0]))
+    return out
+
+
+def _tilts(log) -> np.ndarray:
+    """The cylinder's axis from the vertical about the pinch axis (M's x), rad, signed as the
+    rotation about it (0 upright; NaN while M is not set): ``tilt_about_pinch``."""
+    from hom.spatial import cross3
+
+    up = np.array([0.0, 0.0, 1.0])
+    out = np.full(len(log), np.nan)
+    for i, x in enumerate(log):
+        if x.pinch_frame is None:
+            continue
+        x_M = x.object_pose[:3, :3] @ x.pinch_frame[:3, 0]
+        z_O = x.object_pose[:3, 2]
+        out[i] = np.arctan2(cross3(up, z_O) @ x_M, up @ z_O)
     return out
 
 

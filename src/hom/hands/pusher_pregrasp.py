@@ -18,6 +18,15 @@ that
   ``clearance`` from the cylinder, and no hand geometry comes within ``table_clearance`` of the
   table.
 
+The pinch comes first. Where the solve's compromise with finger 3 loses the pinch (a
+pinching distance off ``clearance`` by more than ``pinch_tol``, or normals less antipodal
+than ``antipodal_min``: custom_a, n1 . n2 = -0.935, and its index then touched the cylinder
+with a proximal link and pushed it 20 mm aside in the pick), finger 3's terms are weighed
+down (``PUSHER_SCALES``) until the pinch is kept; finger 3 then starts where that solve put
+it, not backed off (it is not pressing), and experiment 3's place phase takes it the rest of
+the way. Where no weight keeps the pinch (orca_v2: its thumb's proximal links come within
+4 mm of the cylinder when the thumb-index pinch is level), the first solve stands.
+
 ``reach`` reports, for the two places experiment 3 pushes from (the lever arm below the pinch
 line, and ``above`` over it, with the pinch and the palm as solved), how close finger 3's best
 configuration found by a local solve comes to pressing there: (distance, lever arm,
@@ -50,10 +59,12 @@ from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "9"  # bump when the solver changes (cache key)
+VERSION = "12"  # bump when the solver changes (cache key)
 # Weight of the pinch's normal terms over the pusher's: a pinch that is less than antipodal
 # lets the cylinder shift in the pick (wuji: 25 mm), and finger 3 then misses it.
 PINCH_FIRST = 3.0
+# Where the pinch is not kept, finger 3's terms are weighed down by these, in turn, until it is.
+PUSHER_SCALES = (0.3, 0.1, 0.03, 0.0)
 
 
 @dataclass(frozen=True)
@@ -71,6 +82,8 @@ class PusherPinchRequest:
     finger_clearance: float = 0.004  # m, finger 3 to fingers 1 and 2
     table_clearance: float = 0.01  # m, any hand geometry to the table
     joint_margin: float = 0.15  # rad, solved joints inside their limits (at most 10 % of range)
+    pinch_tol: float = 0.002  # m, a kept pinch: each distance this close to ``clearance``
+    antipodal_min: float = 0.95  # and n1 . n2 at most minus this
 
 
 @dataclass
@@ -82,6 +95,7 @@ class PusherPregrasp:
     below: float  # m, finger 3's witness point under the pinch line
     finger_clearance: float
     cost: float
+    pinch_first: bool = False  # finger 3 placed alone about the cylinder pregrasp's pinch
     # finger 3 pressing below and above the pinch line: (distance, lever, n3 . push direction)
     reach: tuple = ()
 
@@ -171,14 +185,14 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
                 10.0 * ((mid - w3.p_W0) @ up - lever),
                 60.0 * max(0.0, req.finger_clearance - min_distance(query, f3_chain, f12_chain))]
 
-    def residuals(z):
+    def residuals(z, pusher: float = 1.0):
         query = set_z(z)
         w1, w2, w3, mid, d = terms(query)
         wp = PINCH_FIRST * wn[0]  # the pinch's normals before the pusher's facing
         res = [100.0 * (w1.distance - req.clearance), 100.0 * (w2.distance - req.clearance),
                wp * (w1.n_W @ w2.n_W + 1.0), wp * (w1.n_W @ up), wp * (w2.n_W @ up),
                10.0 * ((w1.p_W0 - pinch_W) @ up), 10.0 * ((w2.p_W0 - pinch_W) @ up)]
-        res += pusher_terms(query, mid, d, req.below, -req.press)  # finger 3 pressing
+        res += [pusher * r for r in pusher_terms(query, mid, d, req.below, -req.press)]
         res.append(100.0 * max(0.0, req.table_clearance
                                - min_distance(query, hand_ids, table_ids)))
         if other_ids:
@@ -206,11 +220,10 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
     best = continuation_solve(residuals, seeds, lb, ub, wn)
     query = set_z(best.x)
     w1, w2, _, mid, d = terms(query)
-    q_touch = best.x[f3_idx].copy()
 
     def finger3(lever: float, distance: float, seed: np.ndarray, pull: float) -> np.ndarray:
-        """Finger 3's joints (the pinch and the palm as solved) for ``distance`` at ``lever``,
-        facing the push direction, near ``seed`` (weight ``pull``)."""
+        """Finger 3's joints (the pinch and the palm as ``best``) for ``distance`` at
+        ``lever``, facing the push direction, near ``seed`` (weight ``pull``)."""
         def res(q3):
             return np.array(pusher_terms(set_z(best.x, q3), mid, d, lever, distance)
                             + list(pull * (q3 - seed)))
@@ -218,6 +231,23 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         wn[0] = 3.0
         return least_squares(res, np.clip(seed, lo3, hi3), bounds=(lo3, hi3), diff_step=1e-4,
                              max_nfev=200).x
+
+    def pinch_kept(w1, w2) -> bool:
+        return bool(max(abs(w1.distance - req.clearance), abs(w2.distance - req.clearance))
+                    <= req.pinch_tol and w1.n_W @ w2.n_W <= -req.antipodal_min)
+
+    pinch_first = not pinch_kept(w1, w2)
+    if pinch_first:  # finger 3's terms weighed down until the pinch is kept
+        pinch_first = False
+        for scale in PUSHER_SCALES:
+            pinch = continuation_solve(lambda z, c=scale: residuals(z, pusher=c), seeds, lb, ub,
+                                       wn)
+            w1p, w2p, _, _, _ = terms(set_z(pinch.x))
+            if pinch_kept(w1p, w2p):
+                best, pinch_first = pinch, True
+                w1, w2, _, mid, d = terms(set_z(best.x))
+                break
+    q_touch = best.x[f3_idx].copy()
 
     body3 = plant.GetBodyByName(f3.body, info.hand)
 
@@ -247,7 +277,8 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
     # check: a local solve for pressing above the pinch (experiment 3 slides there instead).
     q_above = finger3(-req.above, -req.press, q_touch * 1.3, 0.02)
     reach = (where(q_touch), where(q_above))
-    best.x[f3_idx] = back_off(q_touch)
+    if not pinch_first:  # (else finger 3 is not pressing: the place phase takes it there)
+        best.x[f3_idx] = back_off(q_touch)
     query = set_z(best.x)
     w1, w2, w3, mid, d = terms(query)
     qh = q_start.copy()
@@ -257,7 +288,7 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
                           float(w1.n_W @ w2.n_W), float(w3.n_W @ d),
                           float((mid - w3.p_W0) @ up),
                           float(min_distance(query, f3_chain, f12_chain)), float(best.cost),
-                          tuple(reach))
+                          pinch_first, tuple(reach))
 
 
 def pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
