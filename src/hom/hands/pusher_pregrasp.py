@@ -22,10 +22,12 @@ The pinch comes first. Where the solve's compromise with finger 3 loses the pinc
 pinching distance off ``clearance`` by more than ``pinch_tol``, or normals less antipodal
 than ``antipodal_min``: custom_a, n1 . n2 = -0.935, and its index then touched the cylinder
 with a proximal link and pushed it 20 mm aside in the pick), finger 3's terms are weighed
-down (``PUSHER_SCALES``) until the pinch is kept; finger 3 then starts where that solve put
-it, not backed off (it is not pressing), and experiment 3's place phase takes it the rest of
-the way. Where no weight keeps the pinch (orca_v2: its thumb's proximal links come within
-4 mm of the cylinder when the thumb-index pinch is level), the first solve stands.
+down (``PUSHER_SCALES``) until the pinch is kept with finger 3 still near its push (at least
+half the lever arm ``below`` under the pinch line, within twice ``pusher_clearance`` of the
+cylinder, its normal at least half along the push direction); finger 3 then starts where
+that solve put it, not backed off (it is not pressing), and experiment 3's place phase takes
+it the rest of the way. Where no weight does both (orca_v2: a kept pinch leaves its middle
+finger 17 mm off, facing 0.34, and its pushes then turn 5 deg), the first solve stands.
 
 ``reach`` reports, for the two places experiment 3 pushes from (the lever arm below the pinch
 line, and ``above`` over it, with the pinch and the palm as solved), how close finger 3's best
@@ -59,7 +61,7 @@ from hom.objects.cylinder import CylinderSpec
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "12"  # bump when the solver changes (cache key)
+VERSION = "14"  # bump when the solver changes (cache key)
 # Weight of the pinch's normal terms over the pusher's: a pinch that is less than antipodal
 # lets the cylinder shift in the pick (wuji: 25 mm), and finger 3 then misses it.
 PINCH_FIRST = 3.0
@@ -242,8 +244,11 @@ def solve_pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = No
         for scale in PUSHER_SCALES:
             pinch = continuation_solve(lambda z, c=scale: residuals(z, pusher=c), seeds, lb, ub,
                                        wn)
-            w1p, w2p, _, _, _ = terms(set_z(pinch.x))
-            if pinch_kept(w1p, w2p):
+            w1p, w2p, w3p, mid_p, d_p = terms(set_z(pinch.x))
+            # Finger 3 still near where it pushes: under the pinch line, close, facing.
+            near = ((mid_p - w3p.p_W0) @ up >= 0.5 * req.below
+                    and w3p.distance <= 2.0 * req.pusher_clearance and w3p.n_W @ d_p >= 0.5)
+            if pinch_kept(w1p, w2p) and near:
                 best, pinch_first = pinch, True
                 w1, w2, _, mid, d = terms(set_z(best.x))
                 break
