@@ -5,6 +5,12 @@ of the shape Drake uses for contact (the hull of a mesh, or the primitive) in th
 frame. In contact they give the GCF origins (the surface points closest to the centre of
 pressure, Methods B), and two complementary filters per finger (eqs. 4-6) track the
 impedance controller's action point ``C1`` on the finger and ``C0`` on the object.
+
+By default (``fast=True``) the closest points and the filter periods run as compiled kernels
+(:mod:`hom.estimation.kernels`: one call per closest point, one per finger and period, the
+filters' states as float vectors); ``fast=False`` is the reference path on
+:class:`~hom.estimation.filter.ComplementaryFilter` objects and libigl's AABB trees. Both give
+the same estimates to rounding (``tests/estimation/test_estimation_kernels.py``).
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hom.estimation import kernels as ek
 from hom.estimation.filter import ComplementaryFilter
 from hom.estimation.kinematics import roll_slide_gdot
 from hom.geometry.body_surface import body_surface
@@ -33,7 +40,7 @@ class ContactEstimator:
     """Closest points on the finger and object surfaces, and the action-point filters."""
 
     def __init__(self, sim: SceneInfo, fingers: list[int], gains: FilterGains | None = None,
-                 target_edge: float = 0.002):
+                 target_edge: float = 0.002, fast: bool = True):
         plant, sg = sim.plant, sim.scene_graph
         inspector = sg.model_inspector()
         self.gains = gains or FilterGains()
@@ -47,11 +54,40 @@ class ContactEstimator:
         own = sim.obj_spec.surface()  # a non-convex object brings its own (true) surface
         self.object_surface = own if own is not None else \
             body_surface(plant, inspector, [obj], obj, target_edge)
+        self._setup(fast)
+
+    @classmethod
+    def from_surfaces(cls, finger_surface: dict, object_surface, gains: FilterGains | None = None,
+                      fast: bool = True) -> ContactEstimator:
+        """An estimator on given surfaces (finger number -> Surface; the object's), no scene."""
+        self = cls.__new__(cls)
+        self.gains = gains or FilterGains()
+        self.finger_surface = dict(finger_surface)
+        self.object_surface = object_surface
+        self._setup(fast)
+        return self
+
+    def _setup(self, fast: bool) -> None:
         self.filters: dict[int, tuple[ComplementaryFilter, ComplementaryFilter]] = {}
+        self.fast = fast
+        if fast:
+            self._finger_arrays = {k: ek.surface_arrays(s) for k, s in self.finger_surface.items()}
+            self._object_arrays = ek.surface_arrays(self.object_surface)
+            # [k_min, k_max, alpha, max_turn, max_substeps, damping]: ComplementaryFilter's
+            # and roll_slide_gdot's defaults
+            g = self.gains
+            self._kernel_gains = np.array([g.k_min, g.k_max, g.alpha, 0.2, 32.0, 1e-2])
+            self._states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     # -------------------------------------------------------------- closest points
     def closest_points(self, k: int, p_W: np.ndarray, X_WB1: np.ndarray, X_WB0: np.ndarray):
         """World points on finger ``k``'s surface and on the object's, closest to ``p_W``."""
+        if self.fast:
+            p_W = np.asarray(p_W, float)
+            p1, p0 = np.empty(3), np.empty(3)
+            ek.closest_world(p_W, X_WB1, *self._finger_arrays[k], p1)
+            ek.closest_world(p_W, X_WB0, *self._object_arrays, p0)
+            return p1, p0
         p1 = _closest_world(self.finger_surface[k], p_W, X_WB1)
         p0 = _closest_world(self.object_surface, p_W, X_WB0)
         return p1, p0
@@ -60,6 +96,16 @@ class ContactEstimator:
     def start(self, k: int, p_L1_W, p_L0_W, X_WB1, X_WB0, y_hint_W) -> None:
         """Start finger ``k``'s filters at the measured GCF origins (contact made)."""
         g = self.gains
+        if self.fast:
+            st1, st0 = np.empty(ek.STATE_SIZE), np.empty(ek.STATE_SIZE)
+            hint = np.asarray(y_hint_W, float)
+            fa, oa = self._finger_arrays[k], self._object_arrays
+            ek.filter_reset(st1, _to_body(X_WB1, p_L1_W), X_WB1[:3, :3].T @ hint, True,
+                            *fa, g.k_min)
+            ek.filter_reset(st0, _to_body(X_WB0, p_L0_W), X_WB0[:3, :3].T @ hint, True,
+                            *oa, g.k_min)
+            self._states[k] = (st1, st0)
+            return
         f1 = ComplementaryFilter(self.finger_surface[k], g.k_min, g.k_max, g.alpha,
                                  p0=_to_body(X_WB1, p_L1_W), y_hint=X_WB1[:3, :3].T @ y_hint_W)
         f0 = ComplementaryFilter(self.object_surface, g.k_min, g.k_max, g.alpha,
@@ -69,9 +115,21 @@ class ContactEstimator:
     def stop(self, k: int) -> None:
         """Contact lost: forget finger ``k``'s estimates."""
         self.filters.pop(k, None)
+        if self.fast:
+            self._states.pop(k, None)
 
     def active(self, k: int) -> bool:
-        return k in self.filters
+        return k in (self._states if self.fast else self.filters)
+
+    def action_points(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Finger ``k``'s current estimates in the bodies: ``(p_B1C1, frame_1, p_B0C0,
+        frame_0)`` (frames: columns n, y, z)."""
+        if self.fast:
+            st1, st0 = self._states[k]
+            return st1[:3].copy(), st1[3:12].reshape(3, 3).copy(), st0[:3].copy(), \
+                st0[3:12].reshape(3, 3).copy()
+        f1, f0 = self.filters[k]
+        return f1.p_BC.copy(), f1.frame.copy(), f0.p_BC.copy(), f0.frame.copy()
 
     def step(self, k: int, v_roll_ref, v_slide_ref, p_L1_W, p_L0_W, X_WB1, X_WB0, dt: float):
         """One filter period (eqs. 4-6); returns ``C1``'s world position and normal.
@@ -79,6 +137,15 @@ class ContactEstimator:
         ``ġ_ref`` comes from roll-slide contact kinematics with the surface Jacobians at the
         current estimates; the measured GCF origins correct the estimates.
         """
+        if self.fast:
+            st1, st0 = self._states[k]
+            out = np.empty(9)
+            fa, oa = self._finger_arrays[k], self._object_arrays
+            ek.estimator_step(st1, st0, X_WB1, X_WB0, np.asarray(p_L1_W, float),
+                              np.asarray(p_L0_W, float), np.asarray(v_roll_ref, float),
+                              np.asarray(v_slide_ref, float), dt, self._kernel_gains,
+                              *fa, *oa, out)
+            return out[0:3], out[3:6], out[6:9]
         f1, f0 = self.filters[k]
         T_WC1 = X_WB1 @ f1.T_BC
         T_WC0 = X_WB0 @ f0.T_BC
