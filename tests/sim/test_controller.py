@@ -60,6 +60,24 @@ def test_witness_pairs_and_clearance_match_the_queries(run):
         assert c._clearance(query, f.number, {}) == clear
 
 
+def test_point_jacobian_from_the_chain_is_drakes(run):
+    """The impedance's point Jacobian (finger columns) from the finger chain's body Jacobian
+    equals Drake's CalcJacobianTranslationalVelocity."""
+    c, _, _, _ = _frozen(run)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for f in c.fingers:
+        X = c._body_pose(f)
+        for _ in range(3):
+            p_W = X[:3, 3] + rng.normal(size=3) * 0.01
+            p_B = X[:3, :3].T @ (p_W - X[:3, 3])
+            ref = c.plant.CalcJacobianTranslationalVelocity(
+                c.ctx, JacobianWrtVariable.kV, f.frame, p_B, c._world, c._world)[:, f.v_idx]
+            np.testing.assert_allclose(c._jac_point(f, p_W), ref, atol=1e-12)
+        checked += bool(c._chains.exact[f.number - 1])
+    assert checked  # the chain path was the one tested
+
+
 @pytest.mark.parametrize("bias_and_gravity", [False, True])
 def test_update_matches_the_formulas_it_replaced(run, monkeypatch, bias_and_gravity):
     """``bias_and_gravity``: C - tau_g from CalcBiasTerm and CalcGravityGeneralizedForces (the

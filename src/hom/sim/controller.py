@@ -466,6 +466,11 @@ class HomController(LeafSystem):
     def _jac_point(self, f: _Finger, p_W: np.ndarray) -> np.ndarray:
         """Translational Jacobian (world) of a point fixed to the finger body, finger columns."""
         X = self._body_pose(f)
+        if self._chains.exact[f.number - 1]:  # from the chain's body Jacobian (one call)
+            out = np.empty((3, len(f.v_idx)))
+            kernels.point_jacobian(X, self._body_jacobian(f), f.v_idx,
+                                   np.asarray(p_W, float), out)
+            return out
         p_B = X[:3, :3].T @ (p_W - X[:3, 3])
         Jv = self.plant.CalcJacobianTranslationalVelocity(
             self.ctx, _KV, f.frame, p_B, self._world, self._world)

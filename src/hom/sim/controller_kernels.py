@@ -361,3 +361,23 @@ def pair_bounds(X_WB1, spheres1, X_WB0, spheres0, lb, order) -> None:
             lb[i * n0 + j] = (math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - spheres1[i, 3]
                               - spheres0[j, 3])
     order[:] = np.argsort(lb)
+
+
+@njit(cache=True, error_model="numpy")
+def point_jacobian(X_WB, J_b, v_idx, p_W, out) -> None:
+    """Translational Jacobian (world) of the point ``p_W`` fixed to a finger body, the
+    finger's columns ``v_idx``, from its body Jacobian relative to the palm ``J^b_PB``
+    (rows ``[ω; v]`` in B): ``out[:, j] = R_WB (v_j + ω_j × p_B)`` (the palm's motion has
+    columns of its own, so relative to the palm or to the world is the same here)."""
+    ex, ey, ez = p_W[0] - X_WB[0, 3], p_W[1] - X_WB[1, 3], p_W[2] - X_WB[2, 3]
+    px = X_WB[0, 0] * ex + X_WB[1, 0] * ey + X_WB[2, 0] * ez
+    py = X_WB[0, 1] * ex + X_WB[1, 1] * ey + X_WB[2, 1] * ez
+    pz = X_WB[0, 2] * ex + X_WB[1, 2] * ey + X_WB[2, 2] * ez
+    for j in range(v_idx.shape[0]):
+        c = v_idx[j]
+        wx, wy, wz = J_b[0, c], J_b[1, c], J_b[2, c]
+        vx = J_b[3, c] + wy * pz - wz * py
+        vy = J_b[4, c] + wz * px - wx * pz
+        vz = J_b[5, c] + wx * py - wy * px
+        for i in range(3):
+            out[i, j] = X_WB[i, 0] * vx + X_WB[i, 1] * vy + X_WB[i, 2] * vz

@@ -78,6 +78,34 @@ def centre_of_pressure(surface, finger_side_is_M: bool) -> ContactPatch:
     else:
         mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
     n = mesh.num_elements()
+    # Three binding calls per face (Drake has no bulk accessors), gathered in lists: the
+    # per-face Python work around them is what remains (~1/3 of the former loop's).
+    centroid, face_area, evaluate = mesh.element_centroid, mesh.area, field.EvaluateCartesian
+    cs = [centroid(f) for f in range(n)]
+    A = np.array([face_area(f) for f in range(n)])
+    P = np.array([evaluate(f, c) for f, c in enumerate(cs)])
+    C = np.array(cs).reshape(n, 3)
+    W = A * np.maximum(P, 0.0)
+    best = int(np.argmax(W)) if n else 0  # the first face of the largest weight
+    wsum, area = float(W.sum()), float(A.sum())
+    cop = (W @ C) / wsum if wsum > 0 else np.asarray(mesh.centroid(), float)
+    # Drake's face normals point out of N into M; orient them out of the object. The normal
+    # of the face carrying the most pressure stands for the patch (faces of one patch are
+    # nearly coplanar; this saves a binding call per face).
+    nrm = np.asarray(mesh.face_normal(best), float)
+    nrm = nrm / (np.linalg.norm(nrm) or 1.0)
+    if not finger_side_is_M:
+        nrm = -nrm
+    return ContactPatch(cop, nrm, float(area), int(n), float(wsum))
+
+
+def centre_of_pressure_reference(surface, finger_side_is_M: bool) -> ContactPatch:
+    """:func:`centre_of_pressure` as a plain per-face loop (the reference for tests)."""
+    if surface.is_triangle():
+        mesh, field = surface.tri_mesh_W(), surface.tri_e_MN()
+    else:
+        mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
+    n = mesh.num_elements()
     C = np.empty((n, 3))
     W = np.empty(n)
     A = np.empty(n)
@@ -91,9 +119,6 @@ def centre_of_pressure(surface, finger_side_is_M: bool) -> ContactPatch:
             best, best_w = f, w
     wsum, area = float(W.sum()), float(A.sum())
     cop = (W @ C) / wsum if wsum > 0 else np.asarray(mesh.centroid(), float)
-    # Drake's face normals point out of N into M; orient them out of the object. The normal
-    # of the face carrying the most pressure stands for the patch (faces of one patch are
-    # nearly coplanar; this saves a binding call per face).
     nrm = np.asarray(mesh.face_normal(best), float)
     nrm = nrm / (np.linalg.norm(nrm) or 1.0)
     if not finger_side_is_M:

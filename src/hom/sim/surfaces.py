@@ -78,15 +78,27 @@ class ContactEstimator:
             g = self.gains
             self._kernel_gains = np.array([g.k_min, g.k_max, g.alpha, 0.2, 32.0, 1e-2])
             self._states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load (or compile, once per machine) the kernels now, not in the first contact."""
+        if not self.finger_surface:
+            return
+        k = next(iter(self.finger_surface))
+        X, p = np.eye(4), np.zeros(3)
+        p1, p0 = self.closest_points(k, p, X, X)
+        self.start(k, p1, p0, X, X, np.array([1.0, 0.0, 0.0]))
+        self.step(k, np.zeros(2), np.zeros(2), p1, p0, X, X, 0.002)
+        self.stop(k)
 
     # -------------------------------------------------------------- closest points
     def closest_points(self, k: int, p_W: np.ndarray, X_WB1: np.ndarray, X_WB0: np.ndarray):
         """World points on finger ``k``'s surface and on the object's, closest to ``p_W``."""
         if self.fast:
-            p_W = np.asarray(p_W, float)
+            p_W = np.array(p_W, float)
             p1, p0 = np.empty(3), np.empty(3)
-            ek.closest_world(p_W, X_WB1, *self._finger_arrays[k], p1)
-            ek.closest_world(p_W, X_WB0, *self._object_arrays, p0)
+            ek.closest_world(p_W, _c(X_WB1), *self._finger_arrays[k], p1)
+            ek.closest_world(p_W, _c(X_WB0), *self._object_arrays, p0)
             return p1, p0
         p1 = _closest_world(self.finger_surface[k], p_W, X_WB1)
         p0 = _closest_world(self.object_surface, p_W, X_WB0)
@@ -141,9 +153,10 @@ class ContactEstimator:
             st1, st0 = self._states[k]
             out = np.empty(9)
             fa, oa = self._finger_arrays[k], self._object_arrays
-            ek.estimator_step(st1, st0, X_WB1, X_WB0, np.asarray(p_L1_W, float),
-                              np.asarray(p_L0_W, float), np.asarray(v_roll_ref, float),
-                              np.asarray(v_slide_ref, float), dt, self._kernel_gains,
+            # (copies: writable C arrays, the kernels' one signature; commands' are read-only)
+            ek.estimator_step(st1, st0, _c(X_WB1), _c(X_WB0), np.array(p_L1_W, float),
+                              np.array(p_L0_W, float), np.array(v_roll_ref, float),
+                              np.array(v_slide_ref, float), dt, self._kernel_gains,
                               *fa, *oa, out)
             return out[0:3], out[3:6], out[6:9]
         f1, f0 = self.filters[k]
@@ -158,6 +171,11 @@ class ContactEstimator:
         n1_W = X_WB1[:3, :3] @ f1.frame[:, 0]
         c0_W = X_WB0[:3, :3] @ f0.p_BC + X_WB0[:3, 3]
         return c1_W, n1_W, c0_W
+
+
+def _c(X: np.ndarray) -> np.ndarray:
+    """A pose as a C-ordered float array (the kernels' one signature)."""
+    return np.ascontiguousarray(X, dtype=np.float64)
 
 
 def _to_body(X_WB: np.ndarray, p_W) -> np.ndarray:
