@@ -5,7 +5,8 @@
 
 Per run: real-time factor (sim time / wall time) of the whole run and of its contact phases
 (updates where a commanded finger touches the object), the controller's share of wall time,
-the median and p99 time of one controller update (all fingers), of one planner solve per
+the median and p99 time of one controller update (all fingers; all updates, and the updates
+in contact), of one planner solve per
 finger, of the GCF computation per finger, and the number of hydroelastic contact polygons
 between fingers and object. With ``--repeats N`` the median of N runs is reported.
 Not a test: it measures.
@@ -63,6 +64,7 @@ def measure(experiment: str, hand: str) -> dict:
                 wall_t += log[b].wall - log[a].wall
         rtf_contact = sim_t / wall_t if wall_t > 0 else None
     polys = np.array([x.n_polygons for x in log if x.n_polygons])
+    upd_contact = upd[contact] if contact else np.zeros(0)
 
     def q(a, p):
         return float(np.percentile(a, p) * 1e6) if a.size else None
@@ -74,6 +76,8 @@ def measure(experiment: str, hand: str) -> dict:
         "build_and_write_s": total_wall - res.wall_time_s,
         "controller_share": float(upd.sum() / res.wall_time_s),
         "update_median_us": q(upd, 50), "update_p99_us": q(upd, 99),
+        "update_contact_median_us": q(upd_contact, 50),
+        "update_contact_p99_us": q(upd_contact, 99),
         "solve_median_us": q(per_solve, 50), "solve_p99_us": q(per_solve, 99),
         "gcf_median_us": q(per_gcf, 50), "gcf_p99_us": q(per_gcf, 99),
         "contact_polygons_median": float(np.median(polys)) if polys.size else 0.0,
@@ -111,7 +115,10 @@ def main(argv=None) -> int:
             print(f"{exp:<12} {hand:<9} ok={r['success']!s:<5} rtf={r['rtf']:.2f} "
                   f"contact_rtf={r['rtf_contact'] or float('nan'):.2f} "
                   f"ctrl={r['controller_share']:.0%} upd={r['update_median_us']:.0f}/"
-                  f"{r['update_p99_us']:.0f}us solve={r['solve_median_us'] or 0:.0f}us "
+                  f"{r['update_p99_us']:.0f}us in_contact="
+                  f"{r['update_contact_median_us'] or 0:.0f}/"
+                  f"{r['update_contact_p99_us'] or 0:.0f}us "
+                  f"solve={r['solve_median_us'] or 0:.0f}us "
                   f"gcf={r['gcf_median_us'] or 0:.0f}us polys={r['contact_polygons_median']:.0f}",
                   flush=True)
     emit({"benchmark": "experiments, headless", **machine(), "results": rows},

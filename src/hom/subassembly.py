@@ -126,7 +126,8 @@ def equal_pinch_force(forces: dict[int, float], pair: list[int]) -> dict[int, fl
     out = dict(forces)
     present = [k for k in pair if k in forces]
     if len(present) >= 2:
-        mean = float(np.mean([forces[k] for k in present]))
+        # (sum / n on floats: numpy's mean of so few, to the bit, without its ~10 us)
+        mean = float(sum(forces[k] for k in present)) / len(present)
         for k in present:
             out[k] = mean
     return out
