@@ -145,6 +145,9 @@ class StepLog:
     object_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     solve_s: float = 0.0  # planner solves (with the GCF and eq. 1 terms), all fingers
     gcf_s: float = 0.0  # GCF computation (witness / contact frames, estimation), all fingers
+    patch_s: float = 0.0  # of gcf_s: the contact surfaces' patches (centres of pressure)
+    witness_s: float = 0.0  # signed-distance queries (witness pairs), wherever they ran
+    witness_gcf_s: float = 0.0  # of witness_s: those that ran inside gcf_s
     update_s: float = 0.0  # the whole controller update
     wall: float = 0.0  # perf_counter at the start of the update
     n_solves: int = 0
@@ -681,7 +684,7 @@ class HomController(LeafSystem):
             patches = finger_contact_patches(
                 surfaces, {f.number: set(f.geom_ids) for f, _, _ in active}, self.obj_id)
             rec.n_polygons = sum(p.n_faces for p in patches.values())
-        rec.gcf_s = time.perf_counter() - tg
+        rec.gcf_s = rec.patch_s = time.perf_counter() - tg
         v_sep_shared = shared_separation(cmd, "pinch") if plan.pinch else None
         t_solve = 0.0
         imp: dict[int, tuple[float, np.ndarray]] = {}  # finger -> (force, J_C1^T n)
@@ -690,7 +693,9 @@ class HomController(LeafSystem):
         for f, fc, weights in active:
             k = f.number
             tg = time.perf_counter()
+            tw = witness.seconds
             w = witness[k]
+            rec.witness_gcf_s += witness.seconds - tw
             rec.distance[k] = w.distance
             X_WB1 = self._body_pose(f)
             patch = patches.get(k)
@@ -805,6 +810,7 @@ class HomController(LeafSystem):
                              f"{len(self._hv_idx)} hand joints, {self.n_act} actuators")
         rec.theta_ref, rec.u_ref = theta_ref, u_ref
         rec.solve_s = t_solve
+        rec.witness_s = witness.seconds
         rec.update_s = time.perf_counter() - t_wall
         self.log.append(rec)
         return EventStatus.Succeeded()
@@ -832,7 +838,8 @@ class HomController(LeafSystem):
 class _LazyWitness:
     """Witness pairs per finger number, each computed at most once per update."""
 
-    __slots__ = ("ctrl", "query", "X_WO", "_cache", "pair_distances", "distances", "contacts")
+    __slots__ = ("ctrl", "query", "X_WO", "_cache", "pair_distances", "distances", "contacts",
+                 "seconds")
 
     def __init__(self, ctrl: HomController, query, X_WO: np.ndarray):
         self.ctrl, self.query, self.X_WO = ctrl, query, X_WO
@@ -840,12 +847,15 @@ class _LazyWitness:
         self.pair_distances: dict = {}  # geometry id -> its distance to the object
         self.distances = _Distances(self)
         self.contacts = _Contacts(self)
+        self.seconds = 0.0  # spent computing witness pairs (for the profile)
 
     def __getitem__(self, k: int) -> WitnessPair:
         w = self._cache.get(k)
         if w is None:
+            t = time.perf_counter()
             w = self._cache[k] = self.ctrl._witness(self.query, k, self.X_WO,
                                                     self.pair_distances)
+            self.seconds += time.perf_counter() - t
         return w
 
     def __len__(self) -> int:
