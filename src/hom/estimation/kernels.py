@@ -43,41 +43,63 @@ _STACK = 128
 def build_bvh(a: np.ndarray, ab: np.ndarray, ac: np.ndarray):
     """An AABB hierarchy over triangles ``(a, a + ab, a + ac)``: ``(lo, hi, child, start,
     count, order)``; node 0 the root, ``child[i]`` the first of node i's two children (the
-    second is ``child[i] + 1``) or -1 for a leaf holding ``order[start:start + count]``."""
+    second is ``child[i] + 1``) or -1 for a leaf holding ``order[start:start + count]``.
+    Median splits along the longest extent of the faces' box centres, leaves of at most 4."""
     tri = np.stack((a, a + ab, a + ac), axis=1)  # (M, 3, 3)
     tlo, thi = tri.min(axis=1), tri.max(axis=1)
     cen = 0.5 * (tlo + thi)
-    order = np.arange(len(a), dtype=np.int64)
-    lo, hi, child, start, count = [], [], [], [], []
+    n = len(a)
+    lo, hi = np.empty((2 * n, 3)), np.empty((2 * n, 3))
+    child, start, count = (np.empty(2 * n, dtype=np.int64) for _ in range(3))
+    order = np.arange(n, dtype=np.int64)
+    k = _build(tlo, thi, cen, order, lo, hi, child, start, count)
+    return lo[:k].copy(), hi[:k].copy(), child[:k].copy(), start[:k].copy(), \
+        count[:k].copy(), order
 
-    def node(s: int, e: int) -> int:
-        i = len(lo)
-        idx = order[s:e]
-        lo.append(tlo[idx].min(axis=0))
-        hi.append(thi[idx].max(axis=0))
-        child.append(-1)
-        start.append(s)
-        count.append(e - s)
-        return i
 
-    root = node(0, len(a))
-    todo = [root]
-    while todo:
-        i = todo.pop()
-        s, n = start[i], count[i]
-        if n <= _LEAF:
+@njit(cache=True)
+def _build(tlo, thi, cen, order, lo, hi, child, start, count):
+    """Fill the node arrays (see :func:`build_bvh`); returns the number of nodes."""
+    k = 1
+    start[0], count[0] = 0, order.shape[0]
+    todo = np.empty(2 * order.shape[0] + 1, dtype=np.int64)
+    todo[0] = 0
+    m = 1
+    while m > 0:
+        m -= 1
+        i = todo[m]
+        s, c = start[i], count[i]
+        for d in range(3):
+            lo[i, d], hi[i, d] = np.inf, -np.inf
+        for j in range(s, s + c):
+            f = order[j]
+            for d in range(3):
+                lo[i, d] = min(lo[i, d], tlo[f, d])
+                hi[i, d] = max(hi[i, d], thi[f, d])
+        child[i] = -1
+        if c <= _LEAF:
             continue
-        idx = order[s:s + n]
-        axis = int(np.argmax(np.ptp(cen[idx], axis=0)))
-        idx = idx[np.argsort(cen[idx, axis], kind="stable")]
-        order[s:s + n] = idx
-        m = s + n // 2
-        left = node(s, m)
-        node(m, s + n)
-        child[i] = left
-        todo.extend((left, left + 1))
-    return (np.array(lo), np.array(hi), np.array(child, dtype=np.int64),
-            np.array(start, dtype=np.int64), np.array(count, dtype=np.int64), order)
+        cmin, cmax = np.full(3, np.inf), np.full(3, -np.inf)
+        for j in range(s, s + c):
+            for d in range(3):
+                cmin[d] = min(cmin[d], cen[order[j], d])
+                cmax[d] = max(cmax[d], cen[order[j], d])
+        axis = int(np.argmax(cmax - cmin))
+        idx = order[s:s + c].copy()
+        keys = np.empty(c)
+        for j in range(c):
+            keys[j] = cen[idx[j], axis]
+        srt = np.argsort(keys, kind="mergesort")
+        for j in range(c):
+            order[s + j] = idx[srt[j]]
+        half = c // 2
+        child[i] = k
+        start[k], count[k] = s, half
+        start[k + 1], count[k + 1] = s + half, c - half
+        todo[m], todo[m + 1] = k, k + 1
+        m += 2
+        k += 2
+    return k
 
 
 def surface_arrays(surface) -> tuple:
