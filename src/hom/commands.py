@@ -41,6 +41,9 @@ class FingerCommand:
     v_ref: np.ndarray = field(default_factory=lambda: np.zeros(6))
     force: float = 0.0  # reference penetration distance (m) of the impedance controller
     zero_weights: tuple[str, ...] = ()  # planner weights set to zero, e.g. ("roll",)
+    # At the start of the phase, the finger's joint reference becomes its measured joints
+    # (what built up against a contact no longer pushes once the force changes).
+    settle: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in SUBASSEMBLIES:
@@ -50,14 +53,18 @@ class FingerCommand:
             raise HomError("finger force must be finite")
 
     def to_dict(self) -> dict:
-        return {"mode": self.mode, "v_ref": self.v_ref.tolist(), "force": float(self.force),
-                "zero_weights": list(self.zero_weights)}
+        d = {"mode": self.mode, "v_ref": self.v_ref.tolist(), "force": float(self.force),
+             "zero_weights": list(self.zero_weights)}
+        if self.settle:
+            d["settle"] = True
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> FingerCommand:
         return cls(mode=d.get("mode", "hold"), v_ref=d.get("v_ref"),
                    force=float(d.get("force", 0.0)),
-                   zero_weights=tuple(d.get("zero_weights", ())))
+                   zero_weights=tuple(d.get("zero_weights", ())),
+                   settle=bool(d.get("settle", False)))
 
 
 HOLD = FingerCommand()

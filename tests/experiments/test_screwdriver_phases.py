@@ -43,3 +43,128 @@ def test_no_pinch_axis_no_turn():
     o.extra.clear()
     assert np.allclose(level_pinch_twist(o), 0.0)
     assert np.allclose(level_pinch_twist(_obs(np.array([0.0, 0.0, 1.0]), np.eye(3))), 0.0)
+
+
+# ---------------------------------------------------------------------- the wield's steers
+def _tool_obs(R_WO=None, tip=0.0, extra=None) -> Observation:
+    X = np.eye(4)
+    X[:3, :3] = np.eye(3) if R_WO is None else R_WO
+    X[2, 3] = tip
+    return Observation(t=0.0, t_phase=0.5, distances={1: 0.005, 2: 0.006, 3: 0.005},
+                       in_contact={}, object_height=tip, extra=dict(extra or {}),
+                       object_pose=X, palm_pose=np.eye(4))
+
+
+def test_the_upright_tool_turns_about_its_axis_only():
+    from hom.experiments.screwdriver import TURN_RATE, turn_twist
+
+    V = turn_twist(_tool_obs(), TURN_RATE)
+    assert np.allclose(V, [0, 0, TURN_RATE, 0, 0, 0])
+
+
+@pytest.mark.parametrize("tilt_deg", [2.0, 15.0])
+def test_the_turn_brings_a_tilted_tool_back_up_and_down_to_the_table(tilt_deg):
+    """The turn's body twist keeps the axial rate, turns z_O toward the vertical (capped) and
+    moves the blade's end down toward the table."""
+    from hom.experiments.screwdriver import (
+        TIP_MAX,
+        TURN_RATE,
+        UPRIGHT_GAIN,
+        UPRIGHT_MAX,
+        turn_twist,
+    )
+
+    R = exp_so3(np.array([np.deg2rad(tilt_deg), 0.0, 0.0]))
+    V = turn_twist(_tool_obs(R, tip=0.01), TURN_RATE)
+    w_W = R @ V[:3]
+    assert w_W @ R[:, 2] == pytest.approx(TURN_RATE)
+    z_dot = np.cross(w_W, R[:, 2])
+    assert z_dot[2] > 0.0  # z_O's vertical part grows: the tilt decreases
+    corr = np.linalg.norm(w_W - TURN_RATE * R[:, 2])
+    assert corr == pytest.approx(min(UPRIGHT_GAIN * np.sin(np.deg2rad(tilt_deg)), UPRIGHT_MAX))
+    v_W = R @ V[3:]
+    assert np.allclose(v_W, [0.0, 0.0, -TIP_MAX])
+
+
+def test_retract_targets_are_opposite_and_back_by_the_turn():
+    from hom.experiments.screwdriver import retract_targets
+
+    tg = retract_targets(0.3, 2.0, np.deg2rad(35.0))
+    assert tg[1] == pytest.approx(0.3 - np.deg2rad(35.0))
+    d = (tg[3] - tg[1]) % (2 * np.pi)
+    assert d == pytest.approx(np.pi)
+    tg = retract_targets(-3.0, 0.0, 0.5)  # wraps to (-pi, pi]
+    assert -np.pi <= tg[1] <= np.pi and -np.pi <= tg[3] <= np.pi
+
+
+def test_the_retract_steer_slides_each_finger_the_shorter_way_to_its_target():
+    from hom.experiments.screwdriver import PUSHER, at_targets, retract_to_steer
+    from hom.gcf import SLIDE
+
+    memo: dict = {}
+    steer = retract_to_steer(lambda: np.deg2rad(30.0), memo)
+    extra = {"azimuth_1": 0.0, "azimuth_3": np.pi - 0.2,
+             "circ_y_1": 1.0, "circ_z_1": 0.0, "circ_y_3": 0.0, "circ_z_3": 1.0}
+    o = _tool_obs(extra=extra)
+    o.t_phase = 0.0
+    from hom.commands import Command, Phase
+
+    cmd = steer(o, Phase("retract", Command()))
+    assert memo["targets"][1] == pytest.approx(-np.deg2rad(30.0))
+    # finger 1 goes clockwise (negative circ), finger 3 (target pi - 30 deg) also back
+    assert cmd.fingers[1].v_ref[SLIDE[0]] < 0.0
+    assert cmd.fingers[3].v_ref[SLIDE[1]] < 0.0
+    assert cmd.fingers[PUSHER].mode == "pusher"
+    assert not at_targets(memo)(o)
+    o.extra.update(azimuth_1=-np.deg2rad(30.0), azimuth_3=np.pi - np.deg2rad(30.0) + 0.01)
+    assert at_targets(memo)(o)
+
+
+def test_finger_2_moves_over_the_tool_toward_the_cap_and_stops_on_its_top():
+    from hom.experiments.screwdriver import over_point, to_point_steer
+    from hom.gcf import SEP, SLIDE
+
+    top = np.array([0.0, 0.0, 0.131])
+    # On the handle's side at +x, 20 mm below the top: L1.x = -x (toward the tool),
+    # L1.y = +z (up the tool), L1.z = x cross y = -y... (L1.z = L1.x x L1.y)
+    ly, lx = np.array([0.0, 0.0, 1.0]), np.array([-1.0, 0.0, 0.0])
+    lz = np.cross(lx, ly)
+    extra = {**{f"p0_{a}_2": v for a, v in zip("xyz", (0.006, 0.0, 0.111), strict=True)},
+             **{f"ly_{a}_2": v for a, v in zip("xyz", ly, strict=True)},
+             **{f"lz_{a}_2": v for a, v in zip("xyz", lz, strict=True)}}
+    o = _tool_obs(extra=extra)
+    from hom.commands import Phase
+    from hom.experiments.screwdriver import _cmd, _pinch
+
+    ph = Phase("over_cap", _cmd(_pinch(0.03), None))
+    cmd = to_point_steer(top)(o, ph)
+    v = cmd.fingers[2].v_ref
+    assert v[SLIDE[0]] > 0.0 and abs(v[SLIDE[1]]) < 1e-12  # up the tool
+    assert v[SEP] == pytest.approx(5.0 * 0.002)  # 6 mm away, hover at 4: approach (+)
+    assert cmd.fingers[1] == ph.command.fingers[1]
+    assert not over_point(top, 0.0025)(o)
+    # On the top face near its centre, the normal down the tool's axis: done.
+    lx, ly = np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])
+    o.extra.update({**{f"p0_{a}_2": v for a, v in zip("xyz", (0.001, 0.0, 0.131),
+                                                       strict=True)},
+                    **{f"ly_{a}_2": v for a, v in zip("xyz", ly, strict=True)},
+                    **{f"lz_{a}_2": v for a, v in zip("xyz", np.cross(lx, ly), strict=True)}})
+    assert over_point(top, 0.0025)(o)
+
+
+def test_antipodal_error():
+    from hom.experiments.screwdriver import antipodal_error
+
+    o = _tool_obs(extra={"azimuth_1": 0.2, "azimuth_3": 0.2 + np.pi})
+    assert antipodal_error(o) == pytest.approx(0.0, abs=1e-12)
+    o.extra["azimuth_3"] = 0.2 + np.deg2rad(120.0)
+    assert antipodal_error(o) == pytest.approx(-np.deg2rad(60.0))
+    assert antipodal_error(_tool_obs()) is None
+
+
+def test_settle_survives_the_command_round_trip():
+    from hom.commands import FingerCommand
+
+    fc = FingerCommand("pinch", force=0.01, settle=True)
+    assert FingerCommand.from_dict(fc.to_dict()).settle
+    assert "settle" not in FingerCommand("pinch").to_dict()  # old recordings unchanged

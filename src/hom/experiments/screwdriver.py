@@ -53,11 +53,20 @@ PUSH_DEPTH = 0.006  # m, finger 2 as pusher / pressing
 LIFT_SPEED = 0.03  # m/s
 DESCEND_SPEED = 0.03  # m/s
 LIFT_MARGIN = 0.025  # m, the hanging tool's tip above the table after the lift
+REST_HEIGHT = 0.022  # m, the tool rest (fingertips reach below the handle's equator)
+DIAMETRAL = 100.0  # the pregrasp's weight on the pinch contacts being diametral (1/m)
 STATION_FROM_BACK = 0.018  # m, pinch station from the cap top (at 40 mm the tool slipped out)
+TURN_DEPTH = 0.016  # m, the pinch while turning (~4 N): less sideways push if not antipodal
 TURN_RATE = ANGULAR_STEP  # rad/s, the object body w_z reference while turning
+UPRIGHT_GAIN = 1.0  # 1/s, the turn's correction of the tool's tilt
+UPRIGHT_MAX = 0.1  # rad/s
+TIP_GAIN = 2.0  # 1/s, the turn's correction of the tip's height
+TIP_MAX = 0.005  # m/s
 TURN_DEG = 35.0  # per turn, at most
 CYCLES = 4
 ALIGNED_DEG = 3.0
+CAP_HOVER = 0.004  # m, finger 2 from the tool while it moves onto the cap
+CAP_RADIUS = 0.0025  # m, finger 2's witness point this near the cap's centre (flat: 3.75 mm)
 TIP_CONTACT = 0.0008  # m, tip height that counts as touching the table
 SNAPSHOT_PHASES = ("settle", "lift", "swing", "align", "descend", "turn_1", "retract_1",
                    "turn_2", "turn_4")
@@ -66,11 +75,12 @@ SNAPSHOT_PHASES = ("settle", "lift", "swing", "align", "descend", "turn_1", "ret
 def spec() -> OnRest:
     """The screwdriver on a tool rest (:mod:`hom.objects.rest`: lying flat on the table, it
     cannot be pinched at its equator by fingertips wider than it is tall)."""
-    return OnRest(ScrewdriverSpec())
+    return OnRest(ScrewdriverSpec(), height=REST_HEIGHT)
 
 
 def request(sd) -> ToolPinchRequest:
-    return ToolPinchRequest(pair=PAIR, station=sd.length - STATION_FROM_BACK)
+    return ToolPinchRequest(pair=PAIR, station=sd.length - STATION_FROM_BACK,
+                            diametral=DIAMETRAL)
 
 
 # ---------------------------------------------------------------------- observations
@@ -97,12 +107,29 @@ def _cmd(pinch: FingerCommand | None = None, f2: FingerCommand | None = None, *,
                    palm_twist=np.zeros(6) if palm_twist is None else palm_twist)
 
 
-def _pinch(force: float, v_sep: float = 0.0, zero: tuple[str, ...] = ()) -> FingerCommand:
-    return FingerCommand("pinch", v_ref=_v(sep=v_sep), force=force, zero_weights=zero)
+def _pinch(force: float, v_sep: float = 0.0, zero: tuple[str, ...] = (),
+           settle: bool = False) -> FingerCommand:
+    return FingerCommand("pinch", v_ref=_v(sep=v_sep), force=force, zero_weights=zero,
+                         settle=settle)
 
 
 # Finger 2 as a pusher with s = 0 presses along its normal; the tool may spin under it.
 PRESS = FingerCommand("pusher", force=PUSH_DEPTH, zero_weights=("roll", "spin"))
+HOLD = PRESS
+RETRACT_PRESS_SPEED = 0.0
+CENTRE_DEPTH = 0.006  # m (~1.5 N), the pinch while its fingers slide to opposite places
+CENTRE_SPEED = 0.005  # m/s, their sliding speed around the handle
+CENTRED_DEG = 6.0
+EASE_S = 0.4  # s, the pinch eases to EASED_DEPTH before letting go (no kick at the release)
+EASED_DEPTH = 0.002  # m (~0.5 N)
+
+
+def _palm_down_body(speed: float) -> np.ndarray:
+    """Placeholder: set per run (world down in the palm frame needs R_WP)."""
+    return np.zeros(6) if speed == 0.0 else _palm_up(_R_WP[0], -speed)
+
+
+_R_WP = [np.eye(3)]
 
 
 def _palm_up(R_WP: np.ndarray, speed: float) -> np.ndarray:
@@ -162,12 +189,164 @@ def retract_steer(sign: float) -> Callable:
     return steer
 
 
+def retract_targets(az1: float, az3: float, back: float) -> dict[int, float]:
+    """Where fingers 1 and 3 go around the tool in a retract (azimuths about ``z_O``, rad):
+    finger 1 ``back`` clockwise from where it let go, finger 3 diametrically opposite it, so
+    the next pinch is antipodal (contacts that drifted apart during the turn, or the load,
+    push the tool sideways under the pinching force) and squeezes through the tool's axis."""
+    t1 = _wrapped(az1 - back)
+    return {PAIR[0]: t1, PAIR[1]: _wrapped(t1 + np.pi)}
+
+
+def retract_to_steer(back: Callable[[], float], memo: dict,
+                     hover: float = 0.005) -> Callable:
+    """Fingers 1 and 3, free, slide around the handle to :func:`retract_targets` (decided at
+    the phase's start with ``back()``, kept in ``memo``) at ``hover`` from it, each along the
+    shorter way, slowing within 10 deg of its target."""
+
+    def steer(o: Observation, ph: Phase) -> Command:
+        if o.t_phase <= 1e-9:
+            memo.pop("targets", None)
+        az = {k: o.extra.get(f"azimuth_{k}") for k in PAIR}
+        if any(v is None for v in az.values()):
+            return ph.command
+        if "targets" not in memo:
+            memo["targets"] = retract_targets(az[PAIR[0]], az[PAIR[1]], back())
+        fingers = {}
+        for k in PAIR:
+            err = _wrapped(memo["targets"][k] - az[k])
+            cy = float(o.extra.get(f"circ_y_{k}", 0.0))
+            cz = float(o.extra.get(f"circ_z_{k}", 0.0))
+            speed = LINEAR_STEP * float(np.clip(err / np.deg2rad(10.0), -1.0, 1.0))
+            sep = float(np.clip(5.0 * (o.distances[k] - hover), -LINEAR_STEP, LINEAR_STEP))
+            fingers[k] = FingerCommand("free", v_ref=_v(sep, speed * cy, speed * cz))
+        fingers[PUSHER] = HOLD
+        return Command(fingers=fingers, palm_twist=ph.command.palm_twist)
+
+    return steer
+
+
+def at_targets(memo: dict, tol: float = np.deg2rad(4.0)) -> Callable:
+    """The retract's event: fingers 1 and 3 within ``tol`` of their targets (``memo``, shared
+    with :func:`retract_to_steer`)."""
+
+    def cond(o: Observation) -> bool:
+        tg = memo.get("targets")
+        if tg is None:
+            return False
+        return all(abs(_wrapped(tg[k] - o.extra.get(f"azimuth_{k}", np.inf))) < tol
+                   for k in PAIR)
+
+    return cond
+
+
+def turn_twist(o: Observation, rate: float) -> np.ndarray:
+    """The reference object body twist of a turn: ``rate`` about the tool's long axis ``z_O``,
+    plus what keeps the tool standing on its tip as an operator would: an angular velocity
+    turning ``z_O`` back toward the vertical (``UPRIGHT_GAIN`` times the tilt) and a
+    velocity of the body origin (the blade's end) down to the table (``TIP_GAIN`` times its
+    height), both capped (``UPRIGHT_MAX``, ``TIP_MAX``; the pinch is ~120 mm above the
+    tip). With only the axial rate the fingers
+    turned the tool about its tilted axis, which tilted and lifted it further."""
+    R = o.object_pose[:3, :3]
+    z = R[:, 2]
+    w = rate * z + UPRIGHT_GAIN * cross3(z, (0.0, 0.0, 1.0))
+    n = np.linalg.norm(w - rate * z)
+    if n > UPRIGHT_MAX:
+        w = rate * z + (w - rate * z) * (UPRIGHT_MAX / n)
+    vz = -float(np.clip(TIP_GAIN * tip_height(o), -TIP_MAX, TIP_MAX))
+    return np.concatenate([R.T @ w, R.T @ np.array([0.0, 0.0, vz])])
+
+
+def antipodal_error(o: Observation) -> float | None:
+    """How far (rad) fingers 1 and 3 are from opposite each other around the tool's axis:
+    ``azimuth_3 - azimuth_1 - pi``, wrapped (None before the azimuths are observed)."""
+    a1, a3 = (o.extra.get(f"azimuth_{k}") for k in PAIR)
+    if a1 is None or a3 is None:
+        return None
+    return _wrapped(a3 - a1 - np.pi)
+
+
+def centre_steer(depth: float) -> Callable:
+    """Fingers 1 and 3 slide around the handle in contact (a light pinch, ``depth``), in
+    opposite senses, half the :func:`antipodal_error` each, until they are opposite: the
+    pinch then squeezes through the tool's axis (the load leaves its contacts ~120 deg
+    apart, and a pinch like that pushes the tool sideways with about its pinching force)."""
+
+    def steer(o: Observation, ph: Phase) -> Command:
+        err = antipodal_error(o)
+        if err is None:
+            return ph.command
+        rate = float(np.clip(err / np.deg2rad(10.0), -1.0, 1.0)) * CENTRE_SPEED
+        fingers = {}
+        for k, sign in zip(PAIR, (1.0, -1.0), strict=True):
+            cy = float(o.extra.get(f"circ_y_{k}", 0.0))
+            cz = float(o.extra.get(f"circ_z_{k}", 0.0))
+            fingers[k] = FingerCommand("pinch", v_ref=_v(0.0, sign * rate * cy,
+                                                         sign * rate * cz),
+                                       force=depth, zero_weights=("roll",), settle=True)
+        fingers[PUSHER] = PRESS
+        return Command(fingers=fingers)
+
+    return steer
+
+
+def to_point_steer(target_O, hover: float = 0.004) -> Callable:
+    """Finger 2, free, moves over the tool toward ``target_O`` (a point of its surface, object
+    frame) at ``hover`` from it: ``v_slide`` along the target's direction in the tangent
+    plane (slowing within 10 mm of it), ``v_sep`` holding the distance. Over the cap's edge
+    the witness point wraps onto the top face and the normal turns to along the tool axis."""
+    c = np.asarray(target_O, float)
+
+    def steer(o: Observation, ph: Phase) -> Command:
+        k = PUSHER
+        try:
+            p = np.array([o.extra[f"p0_{a}_{k}"] for a in "xyz"])
+            ly = np.array([o.extra[f"ly_{a}_{k}"] for a in "xyz"])
+            lz = np.array([o.extra[f"lz_{a}_{k}"] for a in "xyz"])
+        except KeyError:
+            return ph.command
+        d = c - p
+        vy, vz = float(d @ ly), float(d @ lz)
+        m = np.hypot(vy, vz)
+        speed = LINEAR_STEP * min(1.0, m / 0.01)
+        sep = float(np.clip(5.0 * (o.distances[k] - hover), -LINEAR_STEP, LINEAR_STEP))
+        v = _v(sep, speed * vy / m, speed * vz / m) if m > 1e-6 else _v(sep)
+        cmd = ph.command
+        return Command(fingers={**{j: cmd.fingers[j] for j in PAIR},
+                                k: FingerCommand("free", v_ref=v)},
+                       s=0.0, object_twist=np.zeros(6), palm_twist=np.zeros(6))
+
+    return steer
+
+
+def over_point(target_O, radius: float, axis_dot: float = -0.9) -> Callable:
+    """Finger 2's witness point within ``radius`` of ``target_O`` and its normal (``L1.x``,
+    finger toward the tool) along ``-z_O`` within ``acos(-axis_dot)``: on the cap's top."""
+    c = np.asarray(target_O, float)
+
+    def cond(o: Observation) -> bool:
+        k = PUSHER
+        try:
+            p = np.array([o.extra[f"p0_{a}_{k}"] for a in "xyz"])
+            ly = np.array([o.extra[f"ly_{a}_{k}"] for a in "xyz"])
+            lz = np.array([o.extra[f"lz_{a}_{k}"] for a in "xyz"])
+        except KeyError:
+            return False
+        n = cross3(ly, lz)
+        return bool(np.linalg.norm(p - c) < radius and n[2] < axis_dot)
+
+    return cond
+
+
 def _wrapped(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timeline:
     station = request(sd).station
+    _R_WP[0] = R_WP
+    cap_top = np.array([0.0, 0.0, sd.length])  # the centre of the cap's flat top
     lift_h = station + LIFT_MARGIN
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
     both_touch = lambda o: o.t_phase > 0.2 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
@@ -201,9 +380,30 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
                 "the pinch axis, which is level",
                 steer=align_steer),
         Phase("regrip", _cmd(grip, PRESS), 0.3),
+        # Finger 2 leaves the handle's side for the cap: it presses along the tool's axis,
+        # so it alone can hold the tool on its blade while fingers 1 and 3 retract.
+        Phase("leave_2", _cmd(grip, FingerCommand("free", v_ref=_v(sep=-LINEAR_STEP))), 0.6,
+              until=lambda o: o.distances[PUSHER] > CAP_HOVER,
+              until_name="finger 2 clear of the handle"),
+        Steered("over_cap", _cmd(grip, FingerCommand("free")), 4.0,
+                until=over_point(cap_top, CAP_RADIUS),
+                until_name="finger 2 over the cap's top face", steer=to_point_steer(cap_top)),
+        Phase("cap_touch", _cmd(grip, PRESS), 1.5, until=touch2,
+              until_name="finger 2 touches the cap"),
+        Phase("cap_press", _cmd(grip, PRESS), 0.3),
         Phase("descend", _cmd(grip, PRESS, palm_twist=_palm_up(R_WP, -DESCEND_SPEED)),
               (lift_h + 0.02) / DESCEND_SPEED, until=on_table, until_name="tip on the table"),
         Phase("press", _cmd(grip, PRESS, palm_twist=_palm_up(R_WP, -0.005)), 0.3),
+    ]
+    # The wield starts with an antipodal regrasp (the pinch's contacts drift apart in the
+    # load), finger 2 holding the tool down on its cap.
+    centred = lambda o: (o.t_phase > 0.1 and abs(antipodal_error(o) or np.inf)  # noqa: E731
+                         < np.deg2rad(CENTRED_DEG))
+    phases += [
+        Steered("centre", _cmd(_pinch(CENTRE_DEPTH, settle=True), PRESS), 2.0, until=centred,
+                until_name=f"fingers 1 and 3 within {CENTRED_DEG} deg of opposite",
+                steer=centre_steer(CENTRE_DEPTH)),
+        Phase("tighten_0", _cmd(_pinch(TURN_DEPTH), PRESS), 0.3),
     ]
     for i in range(1, CYCLES + 1):
         phases += wield_cycle(str(i), last=i == CYCLES)
@@ -211,52 +411,63 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
 
 
 def wield_cycle(tag: str, last: bool) -> list[Phase]:
-    """Turn (fingers 1 and 3 roll the tool about its z), then retract and re-grasp."""
+    """Turn (fingers 1 and 3 roll the tool about its z), then :func:`regrasp_phases` back
+    by the angle turned; the last cycle ends holding."""
     turn = np.zeros(6)
     turn[2] = TURN_RATE
-
     memo: dict = {}
 
     def turned(o: Observation) -> bool:
         az = float(np.arctan2(o.object_pose[1, 0], o.object_pose[0, 0]))
         if o.t_phase <= 1e-9 or "turn" not in memo:
             memo["turn"] = az
-        return abs(_wrapped(az - memo["turn"])) >= np.deg2rad(TURN_DEG)
+        memo["turned"] = _wrapped(az - memo["turn"])
+        return abs(memo["turned"]) >= np.deg2rad(TURN_DEG)
 
+    grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True)
+    phases: list[Phase] = [
+        Steered(f"turn_{tag}", _cmd(grip, PRESS, object_twist=turn), 2.5, until=turned,
+                until_name=f"{TURN_DEG} deg about the long axis",
+                steer=lambda o, ph: _cmd(grip, PRESS, object_twist=turn_twist(o, TURN_RATE))),
+    ]
+    if last:
+        phases.append(Phase("hold", _cmd(_pinch(TURN_DEPTH), PRESS), 0.5))
+        return phases
+    return phases + regrasp_phases(tag, lambda: max(0.0, memo.get("turned", 0.0)))
+
+
+def regrasp_phases(tag: str, back: Callable[[], float]) -> list[Phase]:
+    """Fingers 1 and 3 let go (finger 2 holds the tool down on its cap), slide around the
+    handle to :func:`retract_targets` (finger 1 ``back()`` rad clockwise, finger 3 opposite
+    it), close and pinch again."""
+    memo: dict = {}
     both_touch = lambda o: o.t_phase > 0.1 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
     both_clear = lambda o: all(o.distances[k] > 0.004 for k in PAIR)  # noqa: E731
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
-    grip = _pinch(GRIP_DEPTH, zero=("roll",))
-    phases = [
-        Phase(f"turn_{tag}", _cmd(grip, PRESS, object_twist=turn), 2.5, until=turned,
-              until_name=f"{TURN_DEG} deg about the long axis"),
-    ]
-    if last:
-        phases.append(Phase("hold", _cmd(_pinch(GRIP_DEPTH), PRESS), 0.5))
-        return phases
+    steer = retract_to_steer(back, memo)
+    down = _palm_down_body(RETRACT_PRESS_SPEED)
 
-    def back(o: Observation) -> bool:
-        az = {k: o.extra.get(f"azimuth_{k}") for k in PAIR}
-        if any(v is None for v in az.values()):
-            return False
-        if o.t_phase <= 1e-9 or "back" not in memo:
-            memo["back"] = az
-        return all(_wrapped(az[k] - memo["back"][k]) <= -np.deg2rad(TURN_DEG) for k in PAIR)
+    def ease(o: Observation, ph: Phase) -> Command:
+        a = min(1.0, o.t_phase / EASE_S)
+        return _cmd(_pinch(TURN_DEPTH + a * (EASED_DEPTH - TURN_DEPTH), zero=("roll",),
+                           settle=True), HOLD, palm_twist=down)
 
-    phases += [
+    return [
+        Steered(f"ease_{tag}", _cmd(_pinch(TURN_DEPTH, settle=True), HOLD), EASE_S,
+                steer=ease),
         Phase(f"release_{tag}", Command(fingers={
             **{k: FingerCommand("free", v_ref=_v(sep=-LINEAR_STEP)) for k in PAIR},
-            PUSHER: PRESS}), 0.6, until=both_clear, until_name="fingers 1 and 3 clear"),
-        Steered(f"retract_{tag}", _cmd(None, PRESS), 1.5, until=back,
-                until_name=f"fingers 1 and 3 {TURN_DEG} deg back around the tool",
-                steer=retract_steer(-1.0)),
+            PUSHER: HOLD}, palm_twist=down), 0.6, until=both_clear,
+              until_name="fingers 1 and 3 clear"),
+        Steered(f"retract_{tag}", _cmd(None, HOLD, palm_twist=down), 2.5, until=at_targets(memo),
+                until_name="fingers 1 and 3 at their places around the tool (back by the "
+                "turn, opposite each other)", steer=steer),
         Phase(f"reach_{tag}", _cmd(_pinch(0.0, CLOSE_SPEED), PRESS), 0.8, until=both_near,
               until_name="fingers 1 and 3 near"),
         Phase(f"regrasp_{tag}", _cmd(_pinch(LOOSE_DEPTH), PRESS), 0.8, until=both_touch,
               until_name="fingers 1 and 3 in contact"),
-        Phase(f"tighten_{tag}", _cmd(_pinch(GRIP_DEPTH), PRESS), 0.3),
+        Phase(f"tighten_{tag}", _cmd(_pinch(TURN_DEPTH), PRESS), 0.3),
     ]
-    return phases
 
 
 # ---------------------------------------------------------------------- run and metrics
@@ -320,8 +531,8 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
     held = np.array([all(x.contact.get(k, False) for k in PAIR) for x in log])
     m["picked"] = bool(lifted.any() and (low[lifted][-10:] > 0.01).all() and held[lifted][-10:]
                        .all())
-    wield = np.isin(kind, ("press", "turn", "release", "retract", "reach", "regrasp", "tighten",
-                           "hold"))
+    wield = np.isin(kind, ("press", "centre", "turn", "ease", "release", "retract", "reach",
+                           "regrasp", "tighten", "hold"))
     if wield.any():
         first = int(np.argmax(wield))
         m["loaded_tilt_deg"] = float(tilt_deg[first])

@@ -38,7 +38,7 @@ from hom.hands.pregrasp_scene import (
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "3"  # bump when the solver changes (cache key)
+VERSION = "4"  # bump when the solver changes (cache key)
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,8 @@ class ToolPinchRequest:
     # m, any hand geometry to the table: closing by ``clearance`` along normals tilted down
     # into the tool must not reach the table
     table_clearance: float = 0.003
+    # weight (1/m) of the contacts' midpoint off the tool's axis and of their axial offset
+    diametral: float = 0.0
 
 
 @dataclass
@@ -151,6 +153,13 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
                wn[0] * (w1.n_W @ w2.n_W + 1.0), wn[0] * (w1.n_W @ axis_W),
                wn[0] * (w2.n_W @ axis_W),
                10.0 * ((w1.p_W0 - station_W) @ axis_W), 10.0 * ((w2.p_W0 - station_W) @ axis_W)]
+        # The contacts diametral, their midpoint on the tool's axis (a fluted handle's hull
+        # normals can be opposite while the points sit ~140 deg apart; a pinch like that
+        # pushes the tool sideways with about its pinching force).
+        # and at one station (a pinch axis oblique to the tool does not swing it vertical).
+        mid = 0.5 * (w1.p_W0 + w2.p_W0) - station_W
+        res.extend(req.diametral * (mid - axis_W * (mid @ axis_W)))
+        res.append(req.diametral * ((w1.p_W0 - w2.p_W0) @ axis_W))
         res.append(100.0 * max(0.0, req.table_clearance - min_distance(query, hand_ids,
                                                                        table_ids)))
         if other_ids:

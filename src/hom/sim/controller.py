@@ -591,25 +591,28 @@ class HomController(LeafSystem):
         return out
 
     def _tool_axis_observations(self, witness, X_WO, plan: _Plan) -> dict:
-        """Where free fingers are around the object's long axis ``z_O`` (Results D, retract).
+        """Where free and pinching fingers are around the object's long axis ``z_O`` (Results
+        D: the retract, the pinch made antipodal).
 
-        Per free finger ``k``: ``azimuth_k`` (rad), the angle of its witness point on the
-        object about ``z_O``, from the world x (or y) axis projected across ``z_O``; and
+        Per free or pinching finger ``k``: ``azimuth_k`` (rad), the angle of its witness point
+        on the object about ``z_O``, from the world x (or y) axis projected across ``z_O``; and
         ``circ_y_k``, ``circ_z_k``, the unit direction ``z_O x n`` (counter-clockwise about
         ``z_O``) in the finger's GCF tangent axes: a ``v_slide`` along it moves the finger
-        around the tool.
+        around the tool; ``p0_{x,y,z}_k`` the witness point and ``ly_*_k``, ``lz_*_k`` the
+        GCF tangent axes ``L1.y``, ``L1.z``, all in the object frame (for a steer that moves the
+        finger over the object's surface toward a point of it, e.g. onto the tool's cap).
         """
         from hom.gcf import frame_from_normal
 
         out: dict = {}
-        if not plan.free:
+        if not plan.free and not plan.pinch:
             return out
         z, o = X_WO[:3, 2], X_WO[:3, 3]
         ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = ref - z * (ref @ z)
         e1 /= np.linalg.norm(e1)
         e2 = cross3(z, e1)
-        for k in plan.free:
+        for k in (*plan.free, *plan.pinch):
             f = self.fingers[k - 1]
             wk = witness[k]
             r = wk.p_W0 - o
@@ -622,6 +625,11 @@ class HomController(LeafSystem):
                 t /= t_norm
             out[f"circ_y_{k}"] = float(t @ R[:, 1])
             out[f"circ_z_{k}"] = float(t @ R[:, 2])
+            R_WO = X_WO[:3, :3]
+            for name, vec in (("p0", R_WO.T @ r), ("ly", R_WO.T @ R[:, 1]),
+                              ("lz", R_WO.T @ R[:, 2])):
+                for c, val in zip("xyz", vec, strict=True):
+                    out[f"{name}_{c}_{k}"] = float(val)
         return out
 
     # ------------------------------------------------------------------ the loop
@@ -655,9 +663,17 @@ class HomController(LeafSystem):
         obs_fn = lambda tp: Observation(  # noqa: E731
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
             object_height=float(X_WO[2, 3]), extra=extra, object_pose=X_WO, palm_pose=X_WP)
+        index = self.timeline.index
         cmd = self.timeline.update(obs_fn, t)
         self.commanded = cmd
         plan = self._plan(cmd)
+        if self.timeline.index != index:
+            # A phase starts: fingers commanded to settle take their measured joints as
+            # their reference (the tracking error built up against a contact is dropped).
+            for k, fc in cmd.fingers.items():
+                if fc.settle:
+                    hp = self.fingers[k - 1].hand_pos
+                    theta_ref[hp] = theta[hp]
 
         # (q, v: views of the state's fresh copy x; V_PB0 is not written after this)
         rec = StepLog(t=t, phase=self.timeline.phase.name, q=q, v=v, theta_ref=theta_ref,
