@@ -4,17 +4,23 @@ The screwdriver (:class:`hom.objects.screwdriver.ScrewdriverSpec`, non-convex: c
 convex parts for contact and GCFs, its own mesh for the geodesic tracer) lies on the table.
 The same weights and gains as the other experiments; every phase change is an event.
 
-* **pick**: fingers 1 and 3 close as a pinch (``v_sep``) near the cap end of the handle and
-  squeeze hard enough to immobilize the tool (``GRIP_DEPTH``); the palm lifts it clear of the
-  table (high enough for the tool to hang vertically below the pinch);
-* **load**: the pinch loosens (``LOOSE_DEPTH``, ``w_spin`` zero: a revolute joint) and the
-  tool swings about the pinch axis toward vertical under gravity; finger 2 approaches, makes
-  contact and, as a pusher (eq. 3), turns it with ``s`` until its long axis is vertical; the
-  pinch grips again and the palm moves down until the tip touches the table;
-* **wield**: finger 2 presses the tool against the table; fingers 1 and 3 turn it about its
-  long axis (object body ``w_z`` reference) until the turn reaches ``TURN_DEG`` or the
-  fingers run out of range; they retract (break contact, slide back around the handle by
-  the angle turned), make contact again and turn again: ``CYCLES`` retract-turn cycles.
+* **pick**: fingers 1 and 3 close as a pinch (``v_sep``) near the cap end of the handle, at
+  diametral places (the pregrasp's ``diametral`` term; the tool lies on a rest high enough
+  for the fingertips to reach its equator), and squeeze hard enough to immobilize the tool
+  (``GRIP_DEPTH``); the palm lifts it clear of the table;
+* **load**: the pinch loosens (``w_spin`` zero: a revolute joint) until the tool swings about
+  the pinch axis toward vertical under gravity; finger 2 approaches, makes contact and, as a
+  pusher (eq. 3), turns it with ``s`` until its long axis is vertical while the palm levels
+  the pinch axis; the pinch grips again; finger 2 leaves the handle's side and moves over the
+  tool onto the cap (``to_point_steer``), where it presses along the tool's axis; the palm
+  moves down until the tip touches the table;
+* **wield**: finger 2 presses the tool against the table through the cap; fingers 1 and 3,
+  their joint references settled, slide to opposite places around the handle if the load
+  left them apart (``centre``), then turn the tool about its long axis (object body ``w_z``
+  reference, with corrections that keep it upright and on the table, :func:`turn_twist`)
+  until the turn reaches ``TURN_DEG``; they ease the pinch, let go, slide back around the
+  handle by the angle turned to opposite places (:func:`retract_targets`), close and pinch
+  again, and turn again: ``CYCLES`` turns.
 """
 
 from __future__ import annotations
@@ -49,6 +55,8 @@ CLOSE_SPEED = 0.02  # m/s, v_sep,ref while closing
 GRIP_DEPTH = 0.03  # m, reference penetration while immobilized (~7 N)
 LOOSE_DEPTH = 0.008  # m, while the tool swings about the pinch axis
 LOOSEN_S = 2.0  # s, the ramp from GRIP_DEPTH to LOOSE_DEPTH
+SWING_DEPTH = 0.0035  # m, the loosest pinch (a pinch at the handle's equator has long contact
+# patches whose friction torque about the pinch axis outweighs gravity's at LOOSE_DEPTH)
 PUSH_DEPTH = 0.006  # m, finger 2 as pusher / pressing
 LIFT_SPEED = 0.03  # m/s
 DESCEND_SPEED = 0.03  # m/s
@@ -62,14 +70,15 @@ UPRIGHT_GAIN = 1.0  # 1/s, the turn's correction of the tool's tilt
 UPRIGHT_MAX = 0.1  # rad/s
 TIP_GAIN = 2.0  # 1/s, the turn's correction of the tip's height
 TIP_MAX = 0.005  # m/s
-TURN_DEG = 35.0  # per turn, at most
-CYCLES = 4
+TURN_DEG = 20.0  # per turn, at most
+APART_DEG = 45.0  # a turn also ends when fingers 1 and 3 are this far from opposite
+CYCLES = 5
 ALIGNED_DEG = 3.0
 CAP_HOVER = 0.004  # m, finger 2 from the tool while it moves onto the cap
 CAP_RADIUS = 0.0025  # m, finger 2's witness point this near the cap's centre (flat: 3.75 mm)
 TIP_CONTACT = 0.0008  # m, tip height that counts as touching the table
-SNAPSHOT_PHASES = ("settle", "lift", "swing", "align", "descend", "turn_1", "retract_1",
-                   "turn_2", "turn_4")
+SNAPSHOT_PHASES = ("settle", "lift", "swing", "align", "cap_press", "descend", "turn_1",
+                   "retract_1", "turn_2", "turn_4")
 
 
 def spec() -> OnRest:
@@ -113,10 +122,11 @@ def _pinch(force: float, v_sep: float = 0.0, zero: tuple[str, ...] = (),
                          settle=settle)
 
 
+# Fingers 1 and 3 letting go: only v_sep counts (wuji's thumb, asked to keep its slide and
+# rolls too, slid along the tool instead of leaving it, and dragged it off finger 2).
+LET_GO = FingerCommand("free", v_ref=_v(sep=-LINEAR_STEP), zero_weights=("angular", "slide"))
 # Finger 2 as a pusher with s = 0 presses along its normal; the tool may spin under it.
 PRESS = FingerCommand("pusher", force=PUSH_DEPTH, zero_weights=("roll", "spin"))
-HOLD = PRESS
-RETRACT_PRESS_SPEED = 0.0
 CENTRE_DEPTH = 0.006  # m (~1.5 N), the pinch while its fingers slide to opposite places
 CENTRE_SPEED = 0.005  # m/s, their sliding speed around the handle
 CENTRED_DEG = 6.0
@@ -124,24 +134,21 @@ EASE_S = 0.4  # s, the pinch eases to EASED_DEPTH before letting go (no kick at 
 EASED_DEPTH = 0.002  # m (~0.5 N)
 
 
-def _palm_down_body(speed: float) -> np.ndarray:
-    """Placeholder: set per run (world down in the palm frame needs R_WP)."""
-    return np.zeros(6) if speed == 0.0 else _palm_up(_R_WP[0], -speed)
-
-
-_R_WP = [np.eye(3)]
-
-
 def _palm_up(R_WP: np.ndarray, speed: float) -> np.ndarray:
     return np.concatenate([np.zeros(3), R_WP.T @ np.array([0.0, 0.0, speed])])
 
 
 def loosen_steer(o: Observation, ph: Phase) -> Command:
-    """The pinch loosens gradually (``LOOSEN_S`` from the grip to ``LOOSE_DEPTH``): the tool
-    starts to swing when the pinch's friction torque falls below gravity's, and swings slowly
-    rather than dropping out of an abrupt release."""
+    """The pinch loosens gradually (``LOOSEN_S`` from the grip to ``LOOSE_DEPTH``, then as
+    long again to ``SWING_DEPTH``): the tool starts to swing when the pinch's friction torque
+    falls below gravity's, and swings slowly rather than dropping out of an abrupt
+    release."""
     a = min(1.0, o.t_phase / LOOSEN_S)
-    return _cmd(_pinch(GRIP_DEPTH + a * (LOOSE_DEPTH - GRIP_DEPTH), zero=("spin",)))
+    depth = GRIP_DEPTH + a * (LOOSE_DEPTH - GRIP_DEPTH)
+    if o.t_phase > LOOSEN_S:  # still not swinging: loosen further, as slowly
+        b = min(1.0, (o.t_phase - LOOSEN_S) / LOOSEN_S)
+        depth = LOOSE_DEPTH + b * (SWING_DEPTH - LOOSE_DEPTH)
+    return _cmd(_pinch(depth, zero=("spin",)))
 
 
 def align_steer(o: Observation, ph: Phase) -> Command:
@@ -171,38 +178,22 @@ def level_pinch_twist(o: Observation) -> np.ndarray:
     return np.concatenate([o.palm_pose[:3, :3].T @ (rate * h / n), np.zeros(3)])
 
 
-def retract_steer(sign: float) -> Callable:
-    """Fingers 1 and 3, free, slide around the handle (``sign`` -1: clockwise about the tool's
-    z, back against the turn) at the distance they keep."""
-
-    def steer(o: Observation, ph: Phase) -> Command:
-        fingers = {}
-        for k in PAIR:
-            cy = float(o.extra.get(f"circ_y_{k}", 0.0))
-            cz = float(o.extra.get(f"circ_z_{k}", 0.0))
-            sep = float(np.clip(5.0 * (o.distances[k] - 0.005), -LINEAR_STEP, LINEAR_STEP))
-            v = _v(sep, sign * LINEAR_STEP * cy, sign * LINEAR_STEP * cz)
-            fingers[k] = FingerCommand("free", v_ref=v)
-        fingers[PUSHER] = PRESS
-        return Command(fingers=fingers)
-
-    return steer
+def retract_targets(az1: float, az3: float) -> dict[int, float]:
+    """Where fingers 1 and 3 go around the tool in a retract (azimuths about ``z_O`` in the
+    world, rad): back to where they started the turn (``az1``, ``az3``), each moved by half
+    of what those places lack of being opposite, so the next pinch is antipodal (contacts
+    that drift apart push the tool sideways under the pinching force) and each finger
+    travels as little as it can (a finger asked to go much further stalled at its limits)."""
+    e = _wrapped(az3 - az1 - np.pi)
+    return {PAIR[0]: _wrapped(az1 + 0.5 * e), PAIR[1]: _wrapped(az3 - 0.5 * e)}
 
 
-def retract_targets(az1: float, az3: float, back: float) -> dict[int, float]:
-    """Where fingers 1 and 3 go around the tool in a retract (azimuths about ``z_O``, rad):
-    finger 1 ``back`` clockwise from where it let go, finger 3 diametrically opposite it, so
-    the next pinch is antipodal (contacts that drifted apart during the turn, or the load,
-    push the tool sideways under the pinching force) and squeezes through the tool's axis."""
-    t1 = _wrapped(az1 - back)
-    return {PAIR[0]: t1, PAIR[1]: _wrapped(t1 + np.pi)}
-
-
-def retract_to_steer(back: Callable[[], float], memo: dict,
+def retract_to_steer(home: Callable[[], dict], memo: dict,
                      hover: float = 0.005) -> Callable:
-    """Fingers 1 and 3, free, slide around the handle to :func:`retract_targets` (decided at
-    the phase's start with ``back()``, kept in ``memo``) at ``hover`` from it, each along the
-    shorter way, slowing within 10 deg of its target."""
+    """Fingers 1 and 3, free, slide around the handle to :func:`retract_targets` of
+    ``home()`` (their azimuths when the turn started; decided at the phase's start, kept in
+    ``memo``) at ``hover`` from it, each along the shorter way, slowing within 10 deg of its
+    target."""
 
     def steer(o: Observation, ph: Phase) -> Command:
         if o.t_phase <= 1e-9:
@@ -211,7 +202,8 @@ def retract_to_steer(back: Callable[[], float], memo: dict,
         if any(v is None for v in az.values()):
             return ph.command
         if "targets" not in memo:
-            memo["targets"] = retract_targets(az[PAIR[0]], az[PAIR[1]], back())
+            h = home() or az
+            memo["targets"] = retract_targets(h[PAIR[0]], h[PAIR[1]])
         fingers = {}
         for k in PAIR:
             err = _wrapped(memo["targets"][k] - az[k])
@@ -220,8 +212,8 @@ def retract_to_steer(back: Callable[[], float], memo: dict,
             speed = LINEAR_STEP * float(np.clip(err / np.deg2rad(10.0), -1.0, 1.0))
             sep = float(np.clip(5.0 * (o.distances[k] - hover), -LINEAR_STEP, LINEAR_STEP))
             fingers[k] = FingerCommand("free", v_ref=_v(sep, speed * cy, speed * cz))
-        fingers[PUSHER] = HOLD
-        return Command(fingers=fingers, palm_twist=ph.command.palm_twist)
+        fingers[PUSHER] = PRESS
+        return Command(fingers=fingers)
 
     return steer
 
@@ -345,7 +337,6 @@ def _wrapped(a: float) -> float:
 
 def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timeline:
     station = request(sd).station
-    _R_WP[0] = R_WP
     cap_top = np.array([0.0, 0.0, sd.length])  # the centre of the cap's flat top
     lift_h = station + LIFT_MARGIN
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
@@ -367,7 +358,8 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
         Phase("grip", _cmd(grip), 0.3),
         Phase("lift", _cmd(grip, palm_twist=_palm_up(R_WP, LIFT_SPEED)),
               lift_h / LIFT_SPEED),
-        Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 4.0, until=hang,
+        Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 2 * LOOSEN_S + 1.0,
+                until=hang,
                 until_name="hanging within 20 deg of vertical", steer=loosen_steer),
         Phase("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
                                  FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 3.0,
@@ -395,16 +387,18 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
               (lift_h + 0.02) / DESCEND_SPEED, until=on_table, until_name="tip on the table"),
         Phase("press", _cmd(grip, PRESS, palm_twist=_palm_up(R_WP, -0.005)), 0.3),
     ]
-    # The wield starts with an antipodal regrasp (the pinch's contacts drift apart in the
-    # load), finger 2 holding the tool down on its cap.
+    # The wield starts by making the pinch antipodal if the load left its contacts apart
+    # (the fingers slide around the handle in a light pinch), finger 2 pressing the cap.
     centred = lambda o: (o.t_phase > 0.1 and abs(antipodal_error(o) or np.inf)  # noqa: E731
                          < np.deg2rad(CENTRED_DEG))
     phases += [
         Steered("centre", _cmd(_pinch(CENTRE_DEPTH, settle=True), PRESS), 2.0, until=centred,
                 until_name=f"fingers 1 and 3 within {CENTRED_DEG} deg of opposite",
                 steer=centre_steer(CENTRE_DEPTH)),
-        Phase("tighten_0", _cmd(_pinch(TURN_DEPTH), PRESS), 0.3),
     ]
+    # Then a first regrasp to opposite places (a turn in a pinch ~140 deg apart tilts and
+    # lifts the tool, and turned it the wrong way on wuji).
+    phases += regrasp_phases("0", lambda: None)
     for i in range(1, CYCLES + 1):
         phases += wield_cycle(str(i), last=i == CYCLES)
     return Timeline(phases)
@@ -421,47 +415,53 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
         az = float(np.arctan2(o.object_pose[1, 0], o.object_pose[0, 0]))
         if o.t_phase <= 1e-9 or "turn" not in memo:
             memo["turn"] = az
+            memo["home"] = {k: o.extra[f"azimuth_{k}"] for k in PAIR
+                            if f"azimuth_{k}" in o.extra}
         memo["turned"] = _wrapped(az - memo["turn"])
-        return abs(memo["turned"]) >= np.deg2rad(TURN_DEG)
+        # The contacts roll around the handle as it turns, and not alike on every hand:
+        # the turn also ends when they come too far from opposite (the pinch would squeeze
+        # the tool out sideways; measured on wuji at ~70 deg apart).
+        err = antipodal_error(o)
+        apart = err is not None and o.t_phase > 0.1 and abs(err) > np.deg2rad(APART_DEG)
+        return abs(memo["turned"]) >= np.deg2rad(TURN_DEG) or apart
 
     grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True)
     phases: list[Phase] = [
         Steered(f"turn_{tag}", _cmd(grip, PRESS, object_twist=turn), 2.5, until=turned,
-                until_name=f"{TURN_DEG} deg about the long axis",
+                until_name=f"{TURN_DEG} deg about the long axis, or fingers 1 and 3 more "
+                f"than {APART_DEG} deg from opposite",
                 steer=lambda o, ph: _cmd(grip, PRESS, object_twist=turn_twist(o, TURN_RATE))),
     ]
     if last:
         phases.append(Phase("hold", _cmd(_pinch(TURN_DEPTH), PRESS), 0.5))
         return phases
-    return phases + regrasp_phases(tag, lambda: max(0.0, memo.get("turned", 0.0)))
+    return phases + regrasp_phases(tag, lambda: memo.get("home") if len(memo.get("home", {}))
+                                   == len(PAIR) else None)
 
 
-def regrasp_phases(tag: str, back: Callable[[], float]) -> list[Phase]:
-    """Fingers 1 and 3 let go (finger 2 holds the tool down on its cap), slide around the
-    handle to :func:`retract_targets` (finger 1 ``back()`` rad clockwise, finger 3 opposite
-    it), close and pinch again."""
+def regrasp_phases(tag: str, home: Callable[[], dict | None]) -> list[Phase]:
+    """Fingers 1 and 3 ease the pinch and let go (finger 2 holds the tool down on its cap),
+    slide around the handle to :func:`retract_targets` of ``home()`` (their places when the
+    turn started), close and pinch again."""
     memo: dict = {}
     both_touch = lambda o: o.t_phase > 0.1 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
     both_clear = lambda o: all(o.distances[k] > 0.004 for k in PAIR)  # noqa: E731
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
-    steer = retract_to_steer(back, memo)
-    down = _palm_down_body(RETRACT_PRESS_SPEED)
-
+    steer = retract_to_steer(home, memo)
     def ease(o: Observation, ph: Phase) -> Command:
         a = min(1.0, o.t_phase / EASE_S)
         return _cmd(_pinch(TURN_DEPTH + a * (EASED_DEPTH - TURN_DEPTH), zero=("roll",),
-                           settle=True), HOLD, palm_twist=down)
+                           settle=True), PRESS)
 
     return [
-        Steered(f"ease_{tag}", _cmd(_pinch(TURN_DEPTH, settle=True), HOLD), EASE_S,
+        Steered(f"ease_{tag}", _cmd(_pinch(TURN_DEPTH, settle=True), PRESS), EASE_S,
                 steer=ease),
         Phase(f"release_{tag}", Command(fingers={
-            **{k: FingerCommand("free", v_ref=_v(sep=-LINEAR_STEP)) for k in PAIR},
-            PUSHER: HOLD}, palm_twist=down), 0.6, until=both_clear,
+            **{k: LET_GO for k in PAIR}, PUSHER: PRESS}), 0.6, until=both_clear,
               until_name="fingers 1 and 3 clear"),
-        Steered(f"retract_{tag}", _cmd(None, HOLD, palm_twist=down), 2.5, until=at_targets(memo),
-                until_name="fingers 1 and 3 at their places around the tool (back by the "
-                "turn, opposite each other)", steer=steer),
+        Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
+                until_name="fingers 1 and 3 back at their places around the tool, made "
+                "opposite", steer=steer),
         Phase(f"reach_{tag}", _cmd(_pinch(0.0, CLOSE_SPEED), PRESS), 0.8, until=both_near,
               until_name="fingers 1 and 3 near"),
         Phase(f"regrasp_{tag}", _cmd(_pinch(LOOSE_DEPTH), PRESS), 0.8, until=both_touch,
