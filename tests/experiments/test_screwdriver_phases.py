@@ -86,38 +86,46 @@ def test_the_turn_brings_a_tilted_tool_back_up_and_down_to_the_table(tilt_deg):
     assert np.allclose(v_W, [0.0, 0.0, -TIP_MAX])
 
 
-def test_retract_targets_are_opposite_and_back_by_the_turn():
+def test_retract_targets_are_opposite_and_split_the_correction():
+    """Back to where the turn started, each finger moved by half of what those places lack
+    of being opposite (the least travel for each)."""
     from hom.experiments.screwdriver import retract_targets
 
-    tg = retract_targets(0.3, 2.0, np.deg2rad(35.0))
-    assert tg[1] == pytest.approx(0.3 - np.deg2rad(35.0))
-    d = (tg[3] - tg[1]) % (2 * np.pi)
-    assert d == pytest.approx(np.pi)
-    tg = retract_targets(-3.0, 0.0, 0.5)  # wraps to (-pi, pi]
+    tg = retract_targets(-np.deg2rad(80.0), np.deg2rad(130.0))  # 150 deg apart
+    assert (tg[3] - tg[1]) % (2 * np.pi) == pytest.approx(np.pi)
+    assert tg[1] == pytest.approx(-np.deg2rad(65.0))
+    assert tg[3] == pytest.approx(np.deg2rad(115.0))
+    tg = retract_targets(0.3, 0.3 + np.pi)  # already opposite: stay
+    assert tg[1] == pytest.approx(0.3) and tg[3] == pytest.approx(0.3 + np.pi - 2 * np.pi)
+    tg = retract_targets(3.0, 0.0)  # wraps to (-pi, pi]
     assert -np.pi <= tg[1] <= np.pi and -np.pi <= tg[3] <= np.pi
 
 
 def test_the_retract_steer_slides_each_finger_the_shorter_way_to_its_target():
+    from hom.commands import Command, Phase
     from hom.experiments.screwdriver import PUSHER, at_targets, retract_to_steer
     from hom.gcf import SLIDE
 
     memo: dict = {}
-    steer = retract_to_steer(lambda: np.deg2rad(30.0), memo)
+    home = {1: -np.deg2rad(30.0), 3: np.pi - np.deg2rad(30.0)}  # opposite already
+    steer = retract_to_steer(lambda: home, memo)
     extra = {"azimuth_1": 0.0, "azimuth_3": np.pi - 0.2,
              "circ_y_1": 1.0, "circ_z_1": 0.0, "circ_y_3": 0.0, "circ_z_3": 1.0}
     o = _tool_obs(extra=extra)
     o.t_phase = 0.0
-    from hom.commands import Command, Phase
-
     cmd = steer(o, Phase("retract", Command()))
-    assert memo["targets"][1] == pytest.approx(-np.deg2rad(30.0))
-    # finger 1 goes clockwise (negative circ), finger 3 (target pi - 30 deg) also back
+    assert memo["targets"][1] == pytest.approx(home[1])
+    # both go clockwise (negative circ) back to where they started the turn
     assert cmd.fingers[1].v_ref[SLIDE[0]] < 0.0
     assert cmd.fingers[3].v_ref[SLIDE[1]] < 0.0
     assert cmd.fingers[PUSHER].mode == "pusher"
     assert not at_targets(memo)(o)
-    o.extra.update(azimuth_1=-np.deg2rad(30.0), azimuth_3=np.pi - np.deg2rad(30.0) + 0.01)
+    o.extra.update(azimuth_1=home[1], azimuth_3=home[3] + 0.01)
     assert at_targets(memo)(o)
+    # Without a home (the first regrasp), the places where they let go, made opposite.
+    memo.clear()
+    retract_to_steer(lambda: None, memo)(o, Phase("retract", Command()))
+    assert (memo["targets"][3] - memo["targets"][1]) % (2 * np.pi) == pytest.approx(np.pi)
 
 
 def test_finger_2_moves_over_the_tool_toward_the_cap_and_stops_on_its_top():

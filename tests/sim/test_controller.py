@@ -226,3 +226,31 @@ def test_pruned_closest_pair_is_the_brute_force_one(seed):
     for a, gid in enumerate(g_ids):  # each queried geometry: an upper bound of its minimum
         if gid in distances:
             assert distances[gid] >= min(full[a])
+
+
+def test_a_settling_finger_takes_its_measured_joints_as_its_reference(tmp_path, monkeypatch):
+    """FingerCommand.settle: at the phase's start the joint reference is the measured joints
+    (the tracking error built up before is dropped); without it the error carries over."""
+    monkeypatch.setenv("HOM_CACHE_DIR", str(tmp_path / "hom-cache"))
+    from hom.gcf import contact_velocity
+
+    move = FingerCommand("free", v_ref=contact_velocity(slide_y=0.02))
+    tl = Timeline([Phase("settle", Command(), 0.1), Phase("move", Command(fingers={2: move}), 0.2),
+                   Phase("keep", Command(fingers={2: FingerCommand("free")}), 0.01),
+                   Phase("settled", Command(fingers={2: FingerCommand("free", settle=True)}),
+                         0.01)])
+    r = build_run(load_hand("custom_a"), tl)
+    try:
+        advance(r, tl.total_duration, progress=False)
+        log, c = r.controller.log, r.controller
+    finally:
+        r.close()
+    hp = c.fingers[1].hand_pos
+
+    def error(rec):  # the reference before this update's integration, less the measurement
+        before = rec.theta_ref[hp] - CONTROL_PERIOD * rec.u_ref[hp]
+        return np.abs(before - rec.q[c.hand_q][hp]).max()
+
+    first = {p: next(x for x in log if x.phase == p) for p in ("keep", "settled")}
+    assert error(first["keep"]) > 1e-3  # the move left a tracking error
+    assert error(first["settled"]) < 1e-9

@@ -44,7 +44,7 @@ def test_wuji_picks_the_screwdriver_off_its_rest(hands_dir):
     assert all(end.contact.get(k) for k in S.PAIR)
     rest_low = sd.rest_pose(0.0).translation()[2]
     low = sd.lowest_point_z(end.object_pose)
-    assert low > sd.height + 0.010, (low, rest_low)  # lifted clear of the 14 mm rest
+    assert low > sd.height + 0.010, (low, rest_low)  # lifted clear of the rest
     assert np.isfinite(end.q).all()
 
 
