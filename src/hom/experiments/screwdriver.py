@@ -210,6 +210,9 @@ def retract_to_steer(home: Callable[[], dict], memo: dict,
             cy = float(o.extra.get(f"circ_y_{k}", 0.0))
             cz = float(o.extra.get(f"circ_z_{k}", 0.0))
             speed = LINEAR_STEP * float(np.clip(err / np.deg2rad(10.0), -1.0, 1.0))
+            # no sliding around before clear of the handle (wuji's thumb, still touching
+            # after letting go, dragged the tool off finger 2 and toppled it)
+            speed *= float(np.clip((o.distances[k] - 0.002) / 0.002, 0.0, 1.0))
             sep = float(np.clip(5.0 * (o.distances[k] - hover), -LINEAR_STEP, LINEAR_STEP))
             fingers[k] = FingerCommand("free", v_ref=_v(sep, speed * cy, speed * cz))
         fingers[PUSHER] = PRESS
