@@ -239,17 +239,22 @@ def test_a_settling_finger_takes_its_measured_joints_as_its_reference(tmp_path, 
                    Phase("keep", Command(fingers={2: FingerCommand("free")}), 0.01),
                    Phase("settled", Command(fingers={2: FingerCommand("free", settle=True)}),
                          0.01)])
+    import gc
+
     r = build_run(load_hand("custom_a"), tl)
     try:
         advance(r, tl.total_duration, progress=False)
-        log, c = r.controller.log, r.controller
+        log = r.controller.log
+        hp = np.array(r.controller.fingers[1].hand_pos)
+        hand_q = np.array(r.controller.hand_q)
     finally:
         r.close()
-    hp = c.fingers[1].hand_pos
+    del r  # the diagram goes now, not in a later test (a late collection crashed one)
+    gc.collect()
 
     def error(rec):  # the reference before this update's integration, less the measurement
         before = rec.theta_ref[hp] - CONTROL_PERIOD * rec.u_ref[hp]
-        return np.abs(before - rec.q[c.hand_q][hp]).max()
+        return np.abs(before - rec.q[hand_q][hp]).max()
 
     first = {p: next(x for x in log if x.phase == p) for p in ("keep", "settled")}
     assert error(first["keep"]) > 1e-3  # the move left a tracking error
