@@ -663,11 +663,11 @@ class HomController(LeafSystem):
         obs_fn = lambda tp: Observation(  # noqa: E731
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
             object_height=float(X_WO[2, 3]), extra=extra, object_pose=X_WO, palm_pose=X_WP)
-        index = self.timeline.index
+        phase_before = self.timeline.phase
         cmd = self.timeline.update(obs_fn, t)
         self.commanded = cmd
         plan = self._plan(cmd)
-        if self.timeline.index != index:
+        if self.timeline.phase is not phase_before:
             # A phase starts: fingers commanded to settle take their measured joints as
             # their reference (the tracking error built up against a contact is dropped).
             for k, fc in cmd.fingers.items():
