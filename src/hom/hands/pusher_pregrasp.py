@@ -97,7 +97,7 @@ class PusherPregrasp:
     below: float  # m, finger 3's witness point under the pinch line
     finger_clearance: float
     cost: float
-    pinch_first: bool = False  # finger 3 placed alone about the cylinder pregrasp's pinch
+    pinch_first: bool = False  # finger 3's terms were weighed down to keep the pinch
     # finger 3 pressing below and above the pinch line: (distance, lever, n3 . push direction)
     reach: tuple = ()
 
