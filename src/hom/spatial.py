@@ -45,19 +45,18 @@ _SMALL_ANGLE = 1e-4
 # below read their inputs into Python floats once, compute with `math`, and build one array.
 
 
+def _f3(x: ArrayLike) -> list[float]:
+    """A 3-vector as three Python floats (a float array is read as it is: no conversion)."""
+    if type(x) is np.ndarray and x.dtype == np.float64:
+        return x.reshape(3).tolist()
+    return np.asarray(x, dtype=float).reshape(3).tolist()
+
 
 def cross3(a: ArrayLike, b: ArrayLike) -> NDArray:
     """Cross product of two 3-vectors (``np.cross`` costs ~50 us a call here, this ~3 us)."""
-    a0, a1, a2 = (a.reshape(3).tolist() if type(a) is np.ndarray
-                  else np.asarray(a, dtype=float).reshape(3).tolist())
-    b0, b1, b2 = (b.reshape(3).tolist() if type(b) is np.ndarray
-                  else np.asarray(b, dtype=float).reshape(3).tolist())
+    a0, a1, a2 = _f3(a)
+    b0, b1, b2 = _f3(b)
     return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
-
-def _f3(x: ArrayLike) -> list[float]:
-    """A 3-vector as three Python floats."""
-    v = np.asarray(x, dtype=float).reshape(3).tolist()
-    return v
 
 
 def _rows(T: ArrayLike) -> list[list[float]]:
