@@ -83,6 +83,13 @@ def push_direction(x_W: np.ndarray, axis_W: np.ndarray, away_W: np.ndarray) -> n
     return d if d @ away_W >= 0.0 else -d
 
 
+def tilt_about(x_W: np.ndarray, z_W: np.ndarray) -> float:
+    """The angle (rad) of the object's long axis ``z_W`` from the vertical, about the axis
+    ``x_W`` (e.g. the pinch axis, M's x), signed as a rotation about it: 0 upright."""
+    up = np.array([0.0, 0.0, 1.0])
+    return float(np.arctan2(cross3(up, z_W) @ x_W, up @ z_W))
+
+
 def pusher_guidance(x_W: np.ndarray, o_W: np.ndarray, axis_W: np.ndarray, d_W: np.ndarray,
                     p_W0: np.ndarray, n_W: np.ndarray, y_hint_W: np.ndarray) -> dict[str, float]:
     """Where a free finger is relative to the pinch, for a finger about to become a pusher.

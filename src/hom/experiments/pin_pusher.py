@@ -319,10 +319,12 @@ def pin_pusher_metrics(log, cyl, tl: Timeline):
     m["tilt_from_vertical_deg"] = {}
     for key, name, sign in (("push", "push_1", away), ("pull", "push_2", -away)):
         sel = phase == name
-        m[f"rotation_{key}_deg"] = float(np.degrees((sign * angles[sel]).max())) if sel.any() \
-            else 0.0
-        m["tilt_from_vertical_deg"][key] = (round(float(np.degrees(np.nanmax(sign * tilts[sel]))),
-                                                  2) if sel.any() else None)
+        if not sel.any():
+            m[f"rotation_{key}_deg"], m["tilt_from_vertical_deg"][key] = 0.0, None
+            continue
+        m[f"rotation_{key}_deg"] = float(np.degrees((sign * angles[sel]).max()))
+        m["tilt_from_vertical_deg"][key] = round(float(np.degrees(np.nanmax(sign * tilts[sel]))),
+                                                 2)
     m["turned_per_push_deg"] = {tag: round(float(np.degrees(v)), 2) for tag, v in turned.items()}
     rotating = np.array([p.startswith(("push_", "return_")) for p in phase])
     m["rmse_ratio"] = {}
@@ -375,16 +377,13 @@ def _angles(log):
 def _tilts(log) -> np.ndarray:
     """The cylinder's axis from the vertical about the pinch axis (M's x), rad, signed as the
     rotation about it (0 upright; NaN while M is not set): ``tilt_about_pinch``."""
-    from hom.spatial import cross3
+    from hom.subassembly import tilt_about
 
-    up = np.array([0.0, 0.0, 1.0])
     out = np.full(len(log), np.nan)
     for i, x in enumerate(log):
-        if x.pinch_frame is None:
-            continue
-        x_M = x.object_pose[:3, :3] @ x.pinch_frame[:3, 0]
-        z_O = x.object_pose[:3, 2]
-        out[i] = np.arctan2(cross3(up, z_O) @ x_M, up @ z_O)
+        if x.pinch_frame is not None:
+            out[i] = tilt_about(x.object_pose[:3, :3] @ x.pinch_frame[:3, 0],
+                                x.object_pose[:3, 2])
     return out
 
 

@@ -67,6 +67,7 @@ from hom.subassembly import (
     pusher_guidance,
     pusher_object_twist,
     shared_separation,
+    tilt_about,
 )
 
 CONTROL_PERIOD = 0.002
@@ -570,8 +571,7 @@ class HomController(LeafSystem):
             # The object's long axis from the vertical, signed about M's x (0: upright), and
             # the pinch axis's own slope (0: level; only then can s alone set the object
             # upright).
-            z_O, up = X_WO[:3, 2], np.array([0.0, 0.0, 1.0])
-            out["tilt_about_pinch"] = float(np.arctan2(cross3(up, z_O) @ x, up @ z_O))
+            out["tilt_about_pinch"] = tilt_about(x, X_WO[:3, 2])
             out["pinch_incline"] = float(np.arcsin(min(1.0, max(-1.0, float(x[2])))))
             out["pinch_axis_x"], out["pinch_axis_y"], out["pinch_axis_z"] = x.tolist()
         else:
