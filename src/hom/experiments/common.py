@@ -131,9 +131,9 @@ def profile_summary(log, wall_s: float) -> dict:
     upd = float(sum(x.update_s for x in log))
     gcf = float(sum(x.gcf_s for x in log))
     solve = float(sum(x.solve_s for x in log))
-    patch = float(sum(getattr(x, "patch_s", 0.0) for x in log))
-    witness = float(sum(getattr(x, "witness_s", 0.0) for x in log))
-    witness_gcf = float(sum(getattr(x, "witness_gcf_s", 0.0) for x in log))
+    patch = float(sum(x.patch_s for x in log))
+    witness = float(sum(x.witness_s for x in log))
+    witness_gcf = float(sum(x.witness_gcf_s for x in log))
     return {
         "wall_s": round(wall_s, 3),
         "simulation_s": round(max(wall_s - upd, 0.0), 3),
@@ -152,18 +152,12 @@ def profile_summary(log, wall_s: float) -> dict:
 def format_profile(p: dict) -> str:
     """A few lines for ``hom run --profile``."""
     wall = p["wall_s"] or 1e-9
-    if "contact_patches_s" in p:
-        rows = [("simulation (plant + contact)", p["simulation_s"]),
-                ("contact patches (centres of pressure)", p["contact_patches_s"]),
-                ("signed-distance queries (witness pairs)", p["witness_queries_s"]),
-                ("contact estimation + GCF frames", p["estimation_and_frames_s"]),
-                ("planner (eq. 2)", p["planner_s"]),
-                ("controller, rest (Jacobians, dynamics)", p["controller_other_s"])]
-    else:
-        rows = [("simulation (plant + contact)", p["simulation_s"]),
-                ("geometry queries + estimation", p["geometry_and_estimation_s"]),
-                ("planner (eq. 2)", p["planner_s"]),
-                ("controller, rest (Jacobians, dynamics)", p["controller_other_s"])]
+    rows = [("simulation (plant + contact)", p["simulation_s"]),
+            ("contact patches (centres of pressure)", p["contact_patches_s"]),
+            ("signed-distance queries (witness pairs)", p["witness_queries_s"]),
+            ("contact estimation + GCF frames", p["estimation_and_frames_s"]),
+            ("planner (eq. 2)", p["planner_s"]),
+            ("controller, rest (Jacobians, dynamics)", p["controller_other_s"])]
     lines = [f"  {name:<40} {sec:8.2f} s  {100 * sec / wall:5.1f} %" for name, sec in rows]
     return "\n".join([f"profile ({p['updates']} controller updates, {wall:.2f} s wall):", *lines])
 
