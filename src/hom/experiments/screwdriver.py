@@ -286,6 +286,16 @@ def centre_steer(depth: float) -> Callable:
     return steer
 
 
+def _surface_frame(o: Observation, k: int) -> tuple[np.ndarray, ...] | None:
+    """Finger ``k``'s witness point and GCF tangent axes ``L1.y``, ``L1.z`` in the object
+    frame (the controller's ``p0_*``, ``ly_*``, ``lz_*`` observations), None before them."""
+    try:
+        return tuple(np.array([o.extra[f"{name}_{a}_{k}"] for a in "xyz"])
+                     for name in ("p0", "ly", "lz"))
+    except KeyError:
+        return None
+
+
 def to_point_steer(target_O, hover: float = 0.004) -> Callable:
     """Finger 2, free, moves over the tool toward ``target_O`` (a point of its surface, object
     frame) at ``hover`` from it: ``v_slide`` along the target's direction in the tangent
@@ -295,12 +305,10 @@ def to_point_steer(target_O, hover: float = 0.004) -> Callable:
 
     def steer(o: Observation, ph: Phase) -> Command:
         k = PUSHER
-        try:
-            p = np.array([o.extra[f"p0_{a}_{k}"] for a in "xyz"])
-            ly = np.array([o.extra[f"ly_{a}_{k}"] for a in "xyz"])
-            lz = np.array([o.extra[f"lz_{a}_{k}"] for a in "xyz"])
-        except KeyError:
+        frame = _surface_frame(o, k)
+        if frame is None:
             return ph.command
+        p, ly, lz = frame
         d = c - p
         vy, vz = float(d @ ly), float(d @ lz)
         m = np.hypot(vy, vz)
@@ -321,13 +329,10 @@ def over_point(target_O, radius: float, axis_dot: float = -0.9) -> Callable:
     c = np.asarray(target_O, float)
 
     def cond(o: Observation) -> bool:
-        k = PUSHER
-        try:
-            p = np.array([o.extra[f"p0_{a}_{k}"] for a in "xyz"])
-            ly = np.array([o.extra[f"ly_{a}_{k}"] for a in "xyz"])
-            lz = np.array([o.extra[f"lz_{a}_{k}"] for a in "xyz"])
-        except KeyError:
+        frame = _surface_frame(o, PUSHER)
+        if frame is None:
             return False
+        p, ly, lz = frame
         n = cross3(ly, lz)
         return bool(np.linalg.norm(p - c) < radius and n[2] < axis_dot)
 
