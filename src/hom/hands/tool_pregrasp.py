@@ -155,8 +155,8 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
                10.0 * ((w1.p_W0 - station_W) @ axis_W), 10.0 * ((w2.p_W0 - station_W) @ axis_W)]
         # The contacts diametral, their midpoint on the tool's axis (a fluted handle's hull
         # normals can be opposite while the points sit ~140 deg apart; a pinch like that
-        # pushes the tool sideways with about its pinching force).
-        # and at one station (a pinch axis oblique to the tool does not swing it vertical).
+        # pushes the tool sideways with about its pinching force), and at one station (a
+        # pinch axis oblique to the tool does not swing it vertical).
         mid = 0.5 * (w1.p_W0 + w2.p_W0) - station_W
         res.extend(req.diametral * (mid - axis_W * (mid @ axis_W)))
         res.append(req.diametral * ((w1.p_W0 - w2.p_W0) @ axis_W))
