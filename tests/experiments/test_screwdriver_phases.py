@@ -176,3 +176,37 @@ def test_settle_survives_the_command_round_trip():
     fc = FingerCommand("pinch", force=0.01, settle=True)
     assert FingerCommand.from_dict(fc.to_dict()).settle
     assert "settle" not in FingerCommand("pinch").to_dict()  # old recordings unchanged
+
+
+# ---------------------------------------------------------------------- the load's swing
+def test_the_pinch_loosens_from_the_grip_to_the_loosest_depth():
+    from hom.experiments.screwdriver import (
+        GRIP_DEPTH,
+        LOOSE_DEPTH,
+        LOOSEN_S,
+        LOOSEST_DEPTH,
+        SWING_DEPTH,
+        loosen_depth,
+    )
+
+    for k, depth in enumerate((GRIP_DEPTH, LOOSE_DEPTH, SWING_DEPTH, LOOSEST_DEPTH)):
+        assert loosen_depth(k * LOOSEN_S) == pytest.approx(depth)
+    assert loosen_depth(0.5 * LOOSEN_S) == pytest.approx(0.5 * (GRIP_DEPTH + LOOSE_DEPTH))
+    assert loosen_depth(9 * LOOSEN_S) == pytest.approx(LOOSEST_DEPTH)
+    ts = np.linspace(0.0, 4 * LOOSEN_S, 81)
+    assert np.all(np.diff([loosen_depth(t) for t in ts]) <= 1e-15)  # never tightens
+
+
+def test_the_swing_steer_commands_the_loosening_pinch():
+    from hom.experiments.pin_pusher import Steered
+    from hom.experiments.screwdriver import LOOSEN_S, PAIR, loosen_depth, loosen_steer
+
+    ph = Steered("swing", None, 3 * LOOSEN_S + 1.0, steer=loosen_steer)
+    for t in (0.0, 0.7 * LOOSEN_S, 2.5 * LOOSEN_S):
+        o = _tool_obs()
+        o.t_phase = t
+        ph.done(o)
+        for k in PAIR:
+            fc = ph.command.fingers[k]
+            assert fc.mode == "pinch" and fc.force == pytest.approx(loosen_depth(t))
+            assert "spin" in fc.zero_weights  # a revolute joint about the pinch axis

@@ -55,8 +55,9 @@ CLOSE_SPEED = 0.02  # m/s, v_sep,ref while closing
 GRIP_DEPTH = 0.03  # m, reference penetration while immobilized (~7 N)
 LOOSE_DEPTH = 0.008  # m, while the tool swings about the pinch axis
 LOOSEN_S = 2.0  # s, the ramp from GRIP_DEPTH to LOOSE_DEPTH
-SWING_DEPTH = 0.0035  # m, the loosest pinch (a pinch at the handle's equator has long contact
+SWING_DEPTH = 0.0035  # m, a looser pinch (a pinch at the handle's equator has long contact
 # patches whose friction torque about the pinch axis outweighs gravity's at LOOSE_DEPTH)
+LOOSEST_DEPTH = 0.0015  # m, the loosest (custom_b's tool only starts to swing below 3.5 mm)
 PUSH_DEPTH = 0.006  # m, finger 2 as pusher / pressing
 LIFT_SPEED = 0.03  # m/s
 DESCEND_SPEED = 0.03  # m/s
@@ -138,17 +139,19 @@ def _palm_up(R_WP: np.ndarray, speed: float) -> np.ndarray:
     return np.concatenate([np.zeros(3), R_WP.T @ np.array([0.0, 0.0, speed])])
 
 
+def loosen_depth(t_phase: float) -> float:
+    """The pinch's reference penetration while it loosens: ``LOOSEN_S`` from the grip to
+    ``LOOSE_DEPTH``, as long again to ``SWING_DEPTH`` and again to ``LOOSEST_DEPTH``."""
+    knots = (GRIP_DEPTH, LOOSE_DEPTH, SWING_DEPTH, LOOSEST_DEPTH)
+    return float(np.interp(t_phase, LOOSEN_S * np.arange(len(knots)), knots))
+
+
 def loosen_steer(o: Observation, ph: Phase) -> Command:
-    """The pinch loosens gradually (``LOOSEN_S`` from the grip to ``LOOSE_DEPTH``, then as
-    long again to ``SWING_DEPTH``): the tool starts to swing when the pinch's friction torque
-    falls below gravity's, and swings slowly rather than dropping out of an abrupt
-    release."""
-    a = min(1.0, o.t_phase / LOOSEN_S)
-    depth = GRIP_DEPTH + a * (LOOSE_DEPTH - GRIP_DEPTH)
-    if o.t_phase > LOOSEN_S:  # still not swinging: loosen further, as slowly
-        b = min(1.0, (o.t_phase - LOOSEN_S) / LOOSEN_S)
-        depth = LOOSE_DEPTH + b * (SWING_DEPTH - LOOSE_DEPTH)
-    return _cmd(_pinch(depth, zero=("spin",)))
+    """The pinch loosens gradually (:func:`loosen_depth`) until the tool hangs: it starts to
+    swing when the pinch's friction torque falls below gravity's, and swings slowly rather
+    than dropping out of an abrupt release. (Holding the force once the swing had started
+    stalled wuji's tool at 79 deg: gravity's torque falls as the tool nears vertical.)"""
+    return _cmd(_pinch(loosen_depth(o.t_phase), zero=("spin",)))
 
 
 def align_steer(o: Observation, ph: Phase) -> Command:
@@ -366,7 +369,7 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
         Phase("grip", _cmd(grip), 0.3),
         Phase("lift", _cmd(grip, palm_twist=_palm_up(R_WP, LIFT_SPEED)),
               lift_h / LIFT_SPEED),
-        Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 2 * LOOSEN_S + 1.0,
+        Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 3 * LOOSEN_S + 1.0,
                 until=hang,
                 until_name="hanging within 20 deg of vertical", steer=loosen_steer),
         Phase("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
