@@ -155,30 +155,20 @@ def _tri_closest(px, py, pz, r):
 
 
 @njit(cache=True, inline="always")
+def _gap2(p, lo, hi):
+    """Squared distance from ``p`` to the interval ``[lo, hi]`` (0 inside)."""
+    t = lo - p
+    if t > 0.0:
+        return t * t
+    t = p - hi
+    return t * t if t > 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
 def _box_d2(px, py, pz, lo, hi, i):
-    d = 0.0
-    t = lo[i, 0] - px
-    if t > 0.0:
-        d += t * t
-    else:
-        t = px - hi[i, 0]
-        if t > 0.0:
-            d += t * t
-    t = lo[i, 1] - py
-    if t > 0.0:
-        d += t * t
-    else:
-        t = py - hi[i, 1]
-        if t > 0.0:
-            d += t * t
-    t = lo[i, 2] - pz
-    if t > 0.0:
-        d += t * t
-    else:
-        t = pz - hi[i, 2]
-        if t > 0.0:
-            d += t * t
-    return d
+    """Squared distance from ``p`` to box ``i`` (0 inside)."""
+    return (_gap2(px, lo[i, 0], hi[i, 0]) + _gap2(py, lo[i, 1], hi[i, 1])
+            + _gap2(pz, lo[i, 2], hi[i, 2]))
 
 
 @njit(cache=True)
