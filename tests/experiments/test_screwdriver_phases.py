@@ -128,38 +128,6 @@ def test_the_retract_steer_slides_each_finger_the_shorter_way_to_its_target():
     assert (memo["targets"][3] - memo["targets"][1]) % (2 * np.pi) == pytest.approx(np.pi)
 
 
-def test_finger_2_moves_over_the_tool_toward_the_cap_and_stops_on_its_top():
-    from hom.experiments.screwdriver import over_point, to_point_steer
-    from hom.gcf import SEP, SLIDE
-
-    top = np.array([0.0, 0.0, 0.131])
-    # On the handle's side at +x, 20 mm below the top: L1.x = -x (toward the tool),
-    # L1.y = +z (up the tool), L1.z = x cross y = -y... (L1.z = L1.x x L1.y)
-    ly, lx = np.array([0.0, 0.0, 1.0]), np.array([-1.0, 0.0, 0.0])
-    lz = np.cross(lx, ly)
-    extra = {**{f"p0_{a}_2": v for a, v in zip("xyz", (0.006, 0.0, 0.111), strict=True)},
-             **{f"ly_{a}_2": v for a, v in zip("xyz", ly, strict=True)},
-             **{f"lz_{a}_2": v for a, v in zip("xyz", lz, strict=True)}}
-    o = _tool_obs(extra=extra)
-    from hom.commands import Phase
-    from hom.experiments.screwdriver import _cmd, _pinch
-
-    ph = Phase("over_cap", _cmd(_pinch(0.03), None))
-    cmd = to_point_steer(top)(o, ph)
-    v = cmd.fingers[2].v_ref
-    assert v[SLIDE[0]] > 0.0 and abs(v[SLIDE[1]]) < 1e-12  # up the tool
-    assert v[SEP] == pytest.approx(5.0 * 0.002)  # 6 mm away, hover at 4: approach (+)
-    assert cmd.fingers[1] == ph.command.fingers[1]
-    assert not over_point(top, 0.0025)(o)
-    # On the top face near its centre, the normal down the tool's axis: done.
-    lx, ly = np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])
-    o.extra.update({**{f"p0_{a}_2": v for a, v in zip("xyz", (0.001, 0.0, 0.131),
-                                                       strict=True)},
-                    **{f"ly_{a}_2": v for a, v in zip("xyz", ly, strict=True)},
-                    **{f"lz_{a}_2": v for a, v in zip("xyz", np.cross(lx, ly), strict=True)}})
-    assert over_point(top, 0.0025)(o)
-
-
 def test_antipodal_error():
     from hom.experiments.screwdriver import antipodal_error
 
@@ -210,3 +178,4 @@ def test_the_swing_steer_commands_the_loosening_pinch():
             fc = ph.command.fingers[k]
             assert fc.mode == "pinch" and fc.force == pytest.approx(loosen_depth(t))
             assert "spin" in fc.zero_weights  # a revolute joint about the pinch axis
+

@@ -10,7 +10,12 @@ import pytest
 from hom.errors import HomError
 from hom.experiments.screwdriver import request, spec
 from hom.hands.search import load_hand
-from hom.hands.tool_pregrasp import ToolPinchRequest, solve_tool_pregrasp, tool_pregrasp
+from hom.hands.tool_pregrasp import (
+    ToolPinchRequest,
+    hanging_pose,
+    solve_tool_pregrasp,
+    tool_pregrasp,
+)
 
 
 @pytest.fixture(scope="module")
@@ -27,11 +32,38 @@ def test_pinch_across_the_tool_at_clearance(solved):
     assert res.antipodal < -0.85  # normals within ~30 deg of opposite
     assert res.table_clearance > 0.0  # no hand geometry in the table or the rest
     assert res.other_clearance > req.clearance
-    # Only the pinching fingers moved from the config's pregrasp.
+    # Only the pinching fingers and the cap finger (2) moved from the config's pregrasp.
     moved = {n for n, v in res.pregrasp.joints.items()
              if abs(v - {**cfg.healthy, **cfg.pregrasp.joints}.get(n, 0.0)) > 1e-6}
-    pair_joints = set(cfg.fingers[0].joints) | set(cfg.fingers[2].joints)
+    pair_joints = {j for k in (0, 1, 2) for j in cfg.fingers[k].joints}
     assert moved and moved <= pair_joints
+    assert moved & set(cfg.fingers[1].joints)
+
+
+def test_cap_finger_waits_over_the_hanging_tools_top(solved):
+    """Finger 2's pad over where the cap's top will be, facing down onto it."""
+    cfg, sd, res = solved
+    req = request(sd)
+    assert abs(res.cap_distance - req.cap_hover) < 0.004, res.cap_distance
+    assert res.cap_offset < 0.005  # within the 5.25 mm cap's top
+    assert res.cap_alignment > 0.85
+
+
+def test_hanging_pose_turns_the_tool_up_about_the_pinch_axis():
+    """A tool lying along world x, pinched across y at x = 0.1: it hangs with z_O up, the
+    contacts (the axis of the turn) fixed, its origin (the blade) below them."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    X_WO = RigidTransform(RollPitchYaw(0.0, np.pi / 2, 0.0), [0.0, 0.0, 0.02])  # z_O = +x
+    p1, p2 = np.array([0.1, -0.006, 0.02]), np.array([0.1, 0.006, 0.02])
+    X = hanging_pose(X_WO, p1, p2)
+    assert np.allclose(X.rotation().col(2), [0, 0, 1], atol=1e-12)
+    assert np.allclose(X.translation(), [0.1, 0.0, 0.02 - 0.1], atol=1e-12)
+    # A pinch axis sloped by 10 deg: z_O as far up as turning about it allows (80 deg up).
+    a = np.array([0.0, np.cos(0.1745), np.sin(0.1745)])
+    X = hanging_pose(X_WO, p1 - 0.006 * a, p1 + 0.006 * a)
+    z = X.rotation().col(2)
+    assert abs(z @ a) < 1e-12 and np.isclose(z[2], np.cos(0.1745))
 
 
 def test_cached_by_content(solved):

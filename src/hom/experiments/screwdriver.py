@@ -5,15 +5,16 @@ convex parts for contact and GCFs, its own mesh for the geodesic tracer) lies on
 The same weights and gains as the other experiments; every phase change is an event.
 
 * **pick**: fingers 1 and 3 close as a pinch (``v_sep``) near the cap end of the handle, at
-  diametral places (the pregrasp's ``diametral`` term; the tool lies on a rest high enough
-  for the fingertips to reach its equator), and squeeze hard enough to immobilize the tool
-  (``GRIP_DEPTH``); the palm lifts it clear of the table;
+  diametral places on a level line (the pregrasp's ``diametral`` and ``level`` terms; the
+  tool lies on a rest high enough for the fingertips to reach its equator), and squeeze hard
+  enough to immobilize the tool (``GRIP_DEPTH``); the palm lifts it clear of the table.
+  Finger 2 starts, and waits, with its pad over where the cap's top will be once the tool
+  hangs from that pinch (the pregrasp's ``cap_finger``);
 * **load**: the pinch loosens (``w_spin`` zero: a revolute joint) until the tool swings about
-  the pinch axis toward vertical under gravity; finger 2 approaches, makes contact and, as a
-  pusher (eq. 3), turns it with ``s`` until its long axis is vertical while the palm levels
-  the pinch axis; the pinch grips again; finger 2 leaves the handle's side and moves over the
-  tool onto the cap (``to_point_steer``), where it presses along the tool's axis; the palm
-  moves down until the tip touches the table;
+  the pinch axis to within ``HANG_DEG`` of vertical under gravity, its cap rising under
+  finger 2; finger 2 comes down on the cap and, as a pusher (eq. 3), turns the tool with
+  ``s`` toward vertical while the palm levels the pinch axis; the pinch grips again and the
+  palm moves down until the tip touches the table;
 * **wield**: finger 2 presses the tool against the table through the cap; fingers 1 and 3,
   their joint references settled, slide to opposite places around the handle if the load
   left them apart (``centre``), then turn the tool about its long axis (object body ``w_z``
@@ -64,6 +65,7 @@ DESCEND_SPEED = 0.03  # m/s
 LIFT_MARGIN = 0.025  # m, the hanging tool's tip above the table after the lift
 REST_HEIGHT = 0.022  # m, the tool rest (fingertips reach below the handle's equator)
 DIAMETRAL = 100.0  # the pregrasp's weight on the pinch contacts being diametral (1/m)
+LEVEL = 200.0  # the pregrasp's weight on the pinch axis being level (1/m)
 STATION_FROM_BACK = 0.018  # m, pinch station from the cap top (at 40 mm the tool slipped out)
 TURN_DEPTH = 0.016  # m, the pinch while turning (~4 N): less sideways push if not antipodal
 TURN_RATE = ANGULAR_STEP  # rad/s, the object body w_z reference while turning
@@ -71,12 +73,12 @@ UPRIGHT_GAIN = 1.0  # 1/s, the turn's correction of the tool's tilt
 UPRIGHT_MAX = 0.1  # rad/s
 TIP_GAIN = 2.0  # 1/s, the turn's correction of the tip's height
 TIP_MAX = 0.005  # m/s
-TURN_DEG = 20.0  # per turn, at most
+TURN_DEG = 25.0  # per turn, at most
 APART_DEG = 45.0  # a turn also ends when fingers 1 and 3 are this far from opposite
-CYCLES = 5
+CYCLES = 4  # turns (the paper: "repeated multiple times"; the issue asks for 3)
 ALIGNED_DEG = 3.0
-CAP_HOVER = 0.004  # m, finger 2 from the tool while it moves onto the cap
-CAP_RADIUS = 0.0025  # m, finger 2's witness point this near the cap's centre (flat: 3.75 mm)
+HANG_DEG = 8.0  # the swing ends this near vertical: finger 2 then comes down on the cap
+CAP_WAIT = 0.008  # m, finger 2's pad over where the cap's top will be once the tool hangs
 TIP_CONTACT = 0.0008  # m, tip height that counts as touching the table
 SNAPSHOT_PHASES = ("settle", "lift", "swing", "align", "cap_press", "descend", "turn_1",
                    "retract_1", "turn_2", "turn_4")
@@ -90,7 +92,7 @@ def spec() -> OnRest:
 
 def request(sd) -> ToolPinchRequest:
     return ToolPinchRequest(pair=PAIR, station=sd.length - STATION_FROM_BACK,
-                            diametral=DIAMETRAL)
+                            diametral=DIAMETRAL, level=LEVEL, cap_finger=PUSHER, cap_hover=CAP_WAIT)
 
 
 # ---------------------------------------------------------------------- observations
@@ -289,70 +291,16 @@ def centre_steer(depth: float) -> Callable:
     return steer
 
 
-def _surface_frame(o: Observation, k: int) -> tuple[np.ndarray, ...] | None:
-    """Finger ``k``'s witness point and GCF tangent axes ``L1.y``, ``L1.z`` in the object
-    frame (the controller's ``p0_*``, ``ly_*``, ``lz_*`` observations), None before them."""
-    try:
-        return tuple(np.array([o.extra[f"{name}_{a}_{k}"] for a in "xyz"])
-                     for name in ("p0", "ly", "lz"))
-    except KeyError:
-        return None
-
-
-def to_point_steer(target_O, hover: float = 0.004) -> Callable:
-    """Finger 2, free, moves over the tool toward ``target_O`` (a point of its surface, object
-    frame) at ``hover`` from it: ``v_slide`` along the target's direction in the tangent
-    plane (slowing within 10 mm of it), ``v_sep`` holding the distance. Over the cap's edge
-    the witness point wraps onto the top face and the normal turns to along the tool axis."""
-    c = np.asarray(target_O, float)
-
-    def steer(o: Observation, ph: Phase) -> Command:
-        k = PUSHER
-        frame = _surface_frame(o, k)
-        if frame is None:
-            return ph.command
-        p, ly, lz = frame
-        d = c - p
-        vy, vz = float(d @ ly), float(d @ lz)
-        m = np.hypot(vy, vz)
-        speed = LINEAR_STEP * min(1.0, m / 0.01)
-        sep = float(np.clip(5.0 * (o.distances[k] - hover), -LINEAR_STEP, LINEAR_STEP))
-        v = _v(sep, speed * vy / m, speed * vz / m) if m > 1e-6 else _v(sep)
-        cmd = ph.command
-        return Command(fingers={**{j: cmd.fingers[j] for j in PAIR},
-                                k: FingerCommand("free", v_ref=v)},
-                       s=0.0, object_twist=np.zeros(6), palm_twist=np.zeros(6))
-
-    return steer
-
-
-def over_point(target_O, radius: float, axis_dot: float = -0.9) -> Callable:
-    """Finger 2's witness point within ``radius`` of ``target_O`` and its normal (``L1.x``,
-    finger toward the tool) along ``-z_O`` within ``acos(-axis_dot)``: on the cap's top."""
-    c = np.asarray(target_O, float)
-
-    def cond(o: Observation) -> bool:
-        frame = _surface_frame(o, PUSHER)
-        if frame is None:
-            return False
-        p, ly, lz = frame
-        n = cross3(ly, lz)
-        return bool(np.linalg.norm(p - c) < radius and n[2] < axis_dot)
-
-    return cond
-
-
 def _wrapped(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timeline:
     station = request(sd).station
-    cap_top = np.array([0.0, 0.0, sd.length])  # the centre of the cap's flat top
     lift_h = station + LIFT_MARGIN
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
     both_touch = lambda o: o.t_phase > 0.2 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
-    hang = lambda o: o.t_phase > 0.4 and tilt(o) < np.deg2rad(20.0)  # noqa: E731
+    hang = lambda o: o.t_phase > 0.4 and tilt(o) < np.deg2rad(HANG_DEG)  # noqa: E731
     near2 = lambda o: o.distances[PUSHER] < 0.0035  # noqa: E731
     touch2 = lambda o: o.in_contact[PUSHER]  # noqa: E731
     upright = lambda o: (o.t_phase > 0.3  # noqa: E731
@@ -371,7 +319,7 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
               lift_h / LIFT_SPEED),
         Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 3 * LOOSEN_S + 1.0,
                 until=hang,
-                until_name="hanging within 20 deg of vertical", steer=loosen_steer),
+                until_name=f"hanging within {HANG_DEG} deg of vertical", steer=loosen_steer),
         Phase("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
                                  FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 3.0,
               until=near2, until_name="finger 2 near"),
@@ -383,14 +331,6 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
                 "the pinch axis, which is level",
                 steer=align_steer),
         Phase("regrip", _cmd(grip, PRESS), 0.3),
-        # Finger 2 leaves the handle's side for the cap: it presses along the tool's axis,
-        # so it alone can hold the tool on its blade while fingers 1 and 3 retract.
-        Phase("leave_2", _cmd(grip, FingerCommand("free", v_ref=_v(sep=-LINEAR_STEP))), 0.6,
-              until=lambda o: o.distances[PUSHER] > CAP_HOVER,
-              until_name="finger 2 clear of the handle"),
-        Steered("over_cap", _cmd(grip, FingerCommand("free")), 4.0,
-                until=over_point(cap_top, CAP_RADIUS),
-                until_name="finger 2 over the cap's top face", steer=to_point_steer(cap_top)),
         Phase("cap_touch", _cmd(grip, PRESS), 1.5, until=touch2,
               until_name="finger 2 touches the cap"),
         Phase("cap_press", _cmd(grip, PRESS), 0.3),
@@ -497,7 +437,11 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     metrics, ok, notes = screwdriver_metrics(log, sd, ex.run.controller.timeline)
     metrics["pregrasp"] = {"distances_mm": [round(d * 1e3, 2) for d in tp.distances],
                            "antipodal": round(tp.antipodal, 3),
-                           "table_clearance_mm": round(tp.table_clearance * 1e3, 2)}
+                           "table_clearance_mm": round(tp.table_clearance * 1e3, 2),
+                           "hang_tilt_deg": round(float(np.degrees(tp.hang_tilt)), 2),
+                           "cap_distance_mm": round(tp.cap_distance * 1e3, 2),
+                           "cap_offset_mm": round(tp.cap_offset * 1e3, 2),
+                           "cap_alignment": round(tp.cap_alignment, 3)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in ex.run.controller.timeline.transitions]
     metrics["build_s"] = round(ex.build_s, 2)
     metrics["profile"] = profile_summary(log, ex.wall_s)

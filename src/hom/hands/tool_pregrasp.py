@@ -23,6 +23,7 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
@@ -38,7 +39,7 @@ from hom.hands.pregrasp_scene import (
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "4"  # bump when the solver changes (cache key)
+VERSION = "9"  # bump when the solver changes (cache key)
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,13 @@ class ToolPinchRequest:
     table_clearance: float = 0.003
     # weight (1/m) of the contacts' midpoint off the tool's axis and of their axial offset
     diametral: float = 0.0
+    # The finger (0: none) whose pad waits over the cap's top: where the top will be once the
+    # tool hangs vertical about the pinch axis, at ``cap_hover`` above it (m).
+    cap_finger: int = 0
+    # weight (1/m) of the contacts' height difference: a level pinch axis lets the tool hang
+    # vertical (a sloped one holds it off vertical by the slope: custom_a 48 deg)
+    level: float = 0.0
+    cap_hover: float = 0.008
 
 
 @dataclass
@@ -63,6 +71,11 @@ class ToolPregrasp:
     table_clearance: float
     other_clearance: float
     cost: float
+    cap_distance: float = float("nan")  # the cap finger to the hanging tool (m)
+    cap_offset: float = float("nan")  # its witness point from the top's centre (m)
+    cap_alignment: float = float("nan")  # its normal . -z of the hanging tool (1: straight down)
+    hang_tilt: float = float("nan")  # the hanging tool's axis from vertical (rad): the pinch
+    # axis's slope
 
 
 def _pair_bodies(config: HandConfig, pair: tuple[int, int]):
@@ -134,14 +147,22 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     q_base[info.hand_q_idx] = q_start
     q_base[info.object_q_idx] = plant.GetPositions(pctx)[info.object_q_idx]
 
-    def set_z(z):
+    n_var = len(var_idx)
+    c_idx = np.zeros(0, int)  # the cap finger's joints (its z after the palm's six)
+    if req.cap_finger:
+        fc = _finger(config, req.cap_finger)
+        c_idx = np.array([pos[j] for j in fc.joints])
+
+    def set_z(z, X=X_WO):
         q = q_base.copy()
         qh = q_start.copy()
-        qh[var_idx] = z[: len(var_idx)]
+        qh[var_idx] = z[:n_var]
+        if len(z) > n_var + 6:
+            qh[c_idx] = z[n_var + 6:]
         q[info.hand_q_idx] = qh
-        q[palm_t] = z[len(var_idx):]
+        q[palm_t] = z[n_var:n_var + 6]
         plant.SetPositions(pctx, q)
-        plant.SetFreeBodyPose(pctx, info.object_body, X_WO)
+        plant.SetFreeBodyPose(pctx, info.object_body, X)
         return sg.get_query_output_port().Eval(sgctx)
 
     wn = [0.5]
@@ -160,6 +181,7 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
         mid = 0.5 * (w1.p_W0 + w2.p_W0) - station_W
         res.extend(req.diametral * (mid - axis_W * (mid @ axis_W)))
         res.append(req.diametral * ((w1.p_W0 - w2.p_W0) @ axis_W))
+        res.append(req.level * (w1.p_W0[2] - w2.p_W0[2]))
         res.append(100.0 * max(0.0, req.table_clearance - min_distance(query, hand_ids,
                                                                        table_ids)))
         if other_ids:
@@ -183,15 +205,91 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
         dp = np.concatenate([R_WP.inverse().multiply([0, 0, dz]), np.zeros(3)])
         seeds.append(np.concatenate([seed, p0 + dp]))
     best = continuation_solve(residuals, seeds, lb, ub, wn)
-    query = set_z(best.x)
+    z = best.x
+    cap = {}
+    if req.cap_finger:
+        query = set_z(z)
+        X_hang = hanging_pose(X_WO, witness_pair(query, ids1, obj_ids).p_W0,
+                              witness_pair(query, ids2, obj_ids).p_W0)
+        z, cap = _cap_posture(req, obj.length, X_WO, X_hang, z, set_z,
+                              finger_geometries(info, fc.body), obj_ids, other_ids, hand_ids,
+                              table_ids, other_clearance, lower[c_idx], upper[c_idx])
+    query = set_z(z)
     w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
+    table_c = float(min_distance(query, hand_ids, table_ids))
+    other_c = float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0
     qh = q_start.copy()
-    qh[var_idx] = best.x[: len(var_idx)]
+    qh[var_idx] = z[:n_var]
+    if len(z) > n_var + 6:
+        qh[c_idx] = z[n_var + 6:]
     pre = pregrasp_at(info, pctx, X_WO, qh)
     return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
-                        float(min_distance(query, hand_ids, table_ids)),
-                        float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0,
-                        float(best.cost))
+                        table_c, other_c, float(best.cost), **cap)
+
+
+def _finger(config: HandConfig, k: int):
+    if not 1 <= k <= len(config.fingers):
+        raise HomError(f"{config.path}: the tool pregrasp needs finger {k}, the hand has "
+                       f"{len(config.fingers)}")
+    return config.fingers[k - 1]
+
+
+def _cap_posture(req, length: float, X_WO, X_hang, z, set_z, idsc, obj_ids, other_ids,
+                 hand_ids, table_ids, other_clearance: float, lo, hi):
+    """The cap finger's joints (appended to ``z``, the pinch's solution) and the cap figures:
+    its pad ``req.cap_hover`` over the centre of the top of the tool hanging from that pinch
+    (``X_hang``, :func:`hanging_pose`), facing it, every finger clear of the hanging tool by
+    nearly as much; clear of the lying tool and of the table at the pick. A 5^n grid over the
+    finger's joint box, then bounded least squares from its six best points."""
+    from scipy.optimize import least_squares
+
+    top = X_hang.multiply([0.0, 0.0, length])
+    up = X_hang.rotation().col(2)
+
+    def terms(zc):
+        zz = np.concatenate([z, zc])
+        query = set_z(zz)
+        pick = [100.0 * max(0.0, other_clearance - min_distance(query, other_ids, obj_ids)),
+                100.0 * max(0.0, req.table_clearance - min_distance(query, hand_ids,
+                                                                     table_ids))]
+        query = set_z(zz, X_hang)
+        w = witness_pair(query, idsc, obj_ids)
+        off = w.p_W0 - top
+        off = off - up * (off @ up)
+        figures = dict(cap_distance=float(w.distance), cap_offset=float(np.linalg.norm(off)),
+                       cap_alignment=float(-w.n_W @ up),
+                       hang_tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))))
+        res = [100.0 * (w.distance - req.cap_hover), *(100.0 * off), 3.0 * (w.n_W @ up + 1.0),
+               100.0 * max(0.0, req.cap_hover - 0.002 - min_distance(query, other_ids,
+                                                                     obj_ids)), *pick]
+        return np.array(res), figures
+
+    grid = np.stack(np.meshgrid(*[np.linspace(a, b, 5) for a, b in zip(lo, hi, strict=True)],
+                                indexing="ij"), -1).reshape(-1, len(lo))
+    costs = [float(np.sum(terms(g)[0] ** 2)) for g in grid]
+    sol = None
+    for i in np.argsort(costs)[:6]:
+        r = least_squares(lambda zc: terms(zc)[0], grid[i], bounds=(lo, hi), diff_step=1e-4,
+                          max_nfev=200)
+        if sol is None or r.cost < sol.cost:
+            sol = r
+    return np.concatenate([z, sol.x]), terms(sol.x)[1]
+
+
+def hanging_pose(X_WO: RigidTransform, p1_W: np.ndarray, p2_W: np.ndarray) -> RigidTransform:
+    """The tool's pose once it has swung about the pinch axis (the line through its contacts
+    ``p1_W``, ``p2_W``, the hand still) until its long axis ``z_O`` points as far up as that
+    rotation allows: the cap up, the blade down (Results D's load)."""
+    a = np.asarray(p2_W, float) - np.asarray(p1_W, float)
+    a /= np.linalg.norm(a)
+    u = X_WO.rotation().col(2)
+    v = np.cross(a, u)
+    w = u - a * (a @ u)
+    theta = float(np.arctan2(v[2], w[2]))  # R(a, theta) u = a(a.u) + w cos + v sin
+    R = RotationMatrix(AngleAxis(theta, a))
+    c = 0.5 * (np.asarray(p1_W, float) + np.asarray(p2_W, float))
+    X_turn = RigidTransform(R, c - R.multiply(c))
+    return X_turn.multiply(X_WO)
 
 
 def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = None,
@@ -207,11 +305,15 @@ def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = No
         p = d["pregrasp"]
         return ToolPregrasp(Pregrasp(p["joints"], tuple(p["palm_xyz"]), tuple(p["palm_rpy"])),
                             tuple(d["distances"]), d["antipodal"], d["table_clearance"],
-                            d["other_clearance"], d["cost"])
+                            d["other_clearance"], d["cost"],
+                            **{k: d[k] for k in ("cap_distance", "cap_offset", "cap_alignment",
+                                                 "hang_tilt")
+                               if k in d})
     res = solve_tool_pregrasp(config, obj, req, hand_path)
     d = asdict(res)
     path.write_text(json.dumps(d, indent=1))
     return res
 
 
-__all__ = ["ToolPinchRequest", "ToolPregrasp", "solve_tool_pregrasp", "tool_pregrasp"]
+__all__ = ["ToolPinchRequest", "ToolPregrasp", "hanging_pose", "solve_tool_pregrasp",
+           "tool_pregrasp"]

@@ -606,9 +606,7 @@ class HomController(LeafSystem):
         on the object about ``z_O``, from the world x (or y) axis projected across ``z_O``; and
         ``circ_y_k``, ``circ_z_k``, the unit direction ``z_O x n`` (counter-clockwise about
         ``z_O``) in the finger's GCF tangent axes: a ``v_slide`` along it moves the finger
-        around the tool; ``p0_{x,y,z}_k`` the witness point and ``ly_*_k``, ``lz_*_k`` the
-        GCF tangent axes ``L1.y``, ``L1.z``, all in the object frame (for a steer that moves the
-        finger over the object's surface toward a point of it, e.g. onto the tool's cap).
+        around the tool.
         """
         from hom.gcf import frame_from_normal
 
@@ -633,11 +631,6 @@ class HomController(LeafSystem):
                 t /= t_norm
             out[f"circ_y_{k}"] = float(t @ R[:, 1])
             out[f"circ_z_{k}"] = float(t @ R[:, 2])
-            R_WO = X_WO[:3, :3]
-            for name, vec in (("p0", R_WO.T @ r), ("ly", R_WO.T @ R[:, 1]),
-                              ("lz", R_WO.T @ R[:, 2])):
-                for c, val in zip("xyz", vec, strict=True):
-                    out[f"{name}_{c}_{k}"] = float(val)
         return out
 
     # ------------------------------------------------------------------ the loop
