@@ -78,3 +78,22 @@ def test_wuji_screwdriver_meets_the_issue_checks(wuji_full):
     assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
     assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
     assert res.success
+
+
+@pytest.fixture(scope="module")
+def custom_a_full(tmp_path_factory):
+    out = tmp_path_factory.mktemp("screwdriver-custom_a")
+    return S.run(load_hand("custom_a"), out, progress=False), out
+
+
+@pytest.mark.slow
+def test_custom_a_screwdriver_meets_the_issue_checks(custom_a_full):
+    """custom_a picks, loads and wields the tool (issue 8's checks; measured 3.9 deg, 1.0,
+    4 cycles, 100 deg). Finger 2 waits over the cap but does not reach it: the tool stands on
+    its blade alone while fingers 1 and 3 retract."""
+    res, out = custom_a_full
+    m = res.metrics
+    assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
+    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
+    assert res.success
+    assert m["pregrasp"]["hang_tilt_deg"] < 10.0  # the level pinch axis
