@@ -9,7 +9,13 @@ finds the pinching fingers' joints and the palm position such that
 * the two witness normals are opposite (antipodal) and orthogonal to the tool's long axis,
 * the witness points on the tool lie at the grasp station ``station`` along that axis,
 * no hand geometry comes closer than ``table_clearance`` to the table, and the other fingers
-  stay ``clearance + 6 mm`` from the tool.
+  stay ``clearance + 6 mm`` from the tool;
+* (``level``) the two contacts at one height: the tool, once it swings about the pinch
+  axis under gravity, can then hang vertical.
+
+With ``cap_finger``, that finger's joints then put its pad ``cap_hover`` over the centre of
+the cap's top of the tool as it will hang from this pinch (:func:`hanging_pose`), facing it:
+the finger waits there through the pick and the swing, and comes down on the cap.
 
 A thin tool lying on a table cannot be pinched at its equator by fingertips wider than it is
 tall: the table term then lifts the contacts above the equator, and the antipodal term keeps
@@ -54,12 +60,12 @@ class ToolPinchRequest:
     table_clearance: float = 0.003
     # weight (1/m) of the contacts' midpoint off the tool's axis and of their axial offset
     diametral: float = 0.0
-    # The finger (0: none) whose pad waits over the cap's top: where the top will be once the
-    # tool hangs vertical about the pinch axis, at ``cap_hover`` above it (m).
-    cap_finger: int = 0
     # weight (1/m) of the contacts' height difference: a level pinch axis lets the tool hang
     # vertical (a sloped one holds it off vertical by the slope: custom_a 48 deg)
     level: float = 0.0
+    # The finger (0: none) whose pad waits over the cap's top: where the top will be once the
+    # tool hangs about the pinch axis (:func:`hanging_pose`), ``cap_hover`` above it (m).
+    cap_finger: int = 0
     cap_hover: float = 0.008
 
 
@@ -78,12 +84,11 @@ class ToolPregrasp:
     # axis's slope
 
 
-def _pair_bodies(config: HandConfig, pair: tuple[int, int]):
-    n = len(config.fingers)
-    for k in pair:
-        if not 1 <= k <= n:
-            raise HomError(f"{config.path}: the tool pinch needs finger {k}, the hand has {n}")
-    return config.fingers[pair[0] - 1], config.fingers[pair[1] - 1]
+def _finger(config: HandConfig, k: int):
+    if not 1 <= k <= len(config.fingers):
+        raise HomError(f"{config.path}: the tool pregrasp needs finger {k}, the hand has "
+                       f"{len(config.fingers)}")
+    return config.fingers[k - 1]
 
 
 def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = None,
@@ -93,7 +98,7 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     if config.pregrasp is None:
         raise HomError(f"{config.path}: no 'pregrasp' section (the hand's orientation comes "
                        f"from it); generate one with `hom hand pregrasp {config.path}`")
-    f1, f2 = _pair_bodies(config, req.pair)
+    f1, f2 = (_finger(config, k) for k in req.pair)
     # The hand's world orientation from its cylinder pregrasp (the cylinder stands upright,
     # so its frame is the world's up to a translation).
     R_cyl = RotationMatrix(RollPitchYaw(config.pregrasp.palm_rpy))
@@ -225,13 +230,6 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     pre = pregrasp_at(info, pctx, X_WO, qh)
     return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
                         table_c, other_c, float(best.cost), **cap)
-
-
-def _finger(config: HandConfig, k: int):
-    if not 1 <= k <= len(config.fingers):
-        raise HomError(f"{config.path}: the tool pregrasp needs finger {k}, the hand has "
-                       f"{len(config.fingers)}")
-    return config.fingers[k - 1]
 
 
 def _cap_posture(req, length: float, X_WO, X_hang, z, set_z, idsc, obj_ids, other_ids,
