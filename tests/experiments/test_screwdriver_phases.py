@@ -178,4 +178,3 @@ def test_the_swing_steer_commands_the_loosening_pinch():
             fc = ph.command.fingers[k]
             assert fc.mode == "pinch" and fc.force == pytest.approx(loosen_depth(t))
             assert "spin" in fc.zero_weights  # a revolute joint about the pinch axis
-

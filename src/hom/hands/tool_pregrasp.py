@@ -158,13 +158,18 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
         fc = _finger(config, req.cap_finger)
         c_idx = np.array([pos[j] for j in fc.joints])
 
-    def set_z(z, X=X_WO):
-        q = q_base.copy()
+    def hand_q(z):
+        """The hand's joints of ``z``: the pinch's, then (after the palm's six) the cap
+        finger's, the rest as they start."""
         qh = q_start.copy()
         qh[var_idx] = z[:n_var]
         if len(z) > n_var + 6:
             qh[c_idx] = z[n_var + 6:]
-        q[info.hand_q_idx] = qh
+        return qh
+
+    def set_z(z, X=X_WO):
+        q = q_base.copy()
+        q[info.hand_q_idx] = hand_q(z)
         q[palm_t] = z[n_var:n_var + 6]
         plant.SetPositions(pctx, q)
         plant.SetFreeBodyPose(pctx, info.object_body, X)
@@ -223,11 +228,7 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
     table_c = float(min_distance(query, hand_ids, table_ids))
     other_c = float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0
-    qh = q_start.copy()
-    qh[var_idx] = z[:n_var]
-    if len(z) > n_var + 6:
-        qh[c_idx] = z[n_var + 6:]
-    pre = pregrasp_at(info, pctx, X_WO, qh)
+    pre = pregrasp_at(info, pctx, X_WO, hand_q(z))
     return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
                         table_c, other_c, float(best.cost), **cap)
 
@@ -244,34 +245,39 @@ def _cap_posture(req, length: float, X_WO, X_hang, z, set_z, idsc, obj_ids, othe
     top = X_hang.multiply([0.0, 0.0, length])
     up = X_hang.rotation().col(2)
 
+    def at_cap(zc):
+        """The hanging tool's query, the cap finger's witness pair and its offset across the
+        tool's axis from the top's centre."""
+        query = set_z(np.concatenate([z, zc]), X_hang)
+        w = witness_pair(query, idsc, obj_ids)
+        off = w.p_W0 - top
+        return query, w, off - up * (off @ up)
+
     def terms(zc):
-        zz = np.concatenate([z, zc])
-        query = set_z(zz)
+        query = set_z(np.concatenate([z, zc]))
         pick = [100.0 * max(0.0, other_clearance - min_distance(query, other_ids, obj_ids)),
                 100.0 * max(0.0, req.table_clearance - min_distance(query, hand_ids,
                                                                      table_ids))]
-        query = set_z(zz, X_hang)
-        w = witness_pair(query, idsc, obj_ids)
-        off = w.p_W0 - top
-        off = off - up * (off @ up)
-        figures = dict(cap_distance=float(w.distance), cap_offset=float(np.linalg.norm(off)),
-                       cap_alignment=float(-w.n_W @ up),
-                       hang_tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))))
-        res = [100.0 * (w.distance - req.cap_hover), *(100.0 * off), 3.0 * (w.n_W @ up + 1.0),
-               100.0 * max(0.0, req.cap_hover - 0.002 - min_distance(query, other_ids,
-                                                                     obj_ids)), *pick]
-        return np.array(res), figures
+        query, w, off = at_cap(zc)
+        return np.array([100.0 * (w.distance - req.cap_hover), *(100.0 * off),
+                         3.0 * (w.n_W @ up + 1.0),
+                         100.0 * max(0.0, req.cap_hover - 0.002 - min_distance(query, other_ids,
+                                                                               obj_ids)),
+                         *pick])
 
     grid = np.stack(np.meshgrid(*[np.linspace(a, b, 5) for a, b in zip(lo, hi, strict=True)],
                                 indexing="ij"), -1).reshape(-1, len(lo))
-    costs = [float(np.sum(terms(g)[0] ** 2)) for g in grid]
+    costs = [float(np.sum(terms(g) ** 2)) for g in grid]
     sol = None
     for i in np.argsort(costs)[:6]:
-        r = least_squares(lambda zc: terms(zc)[0], grid[i], bounds=(lo, hi), diff_step=1e-4,
-                          max_nfev=200)
+        r = least_squares(terms, grid[i], bounds=(lo, hi), diff_step=1e-4, max_nfev=200)
         if sol is None or r.cost < sol.cost:
             sol = r
-    return np.concatenate([z, sol.x]), terms(sol.x)[1]
+    _, w, off = at_cap(sol.x)
+    figures = dict(cap_distance=float(w.distance), cap_offset=float(np.linalg.norm(off)),
+                   cap_alignment=float(-w.n_W @ up),
+                   hang_tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))))
+    return np.concatenate([z, sol.x]), figures
 
 
 def hanging_pose(X_WO: RigidTransform, p1_W: np.ndarray, p2_W: np.ndarray) -> RigidTransform:
@@ -301,12 +307,9 @@ def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = No
     if path.exists():
         d = json.loads(path.read_text())
         p = d["pregrasp"]
-        return ToolPregrasp(Pregrasp(p["joints"], tuple(p["palm_xyz"]), tuple(p["palm_rpy"])),
-                            tuple(d["distances"]), d["antipodal"], d["table_clearance"],
-                            d["other_clearance"], d["cost"],
-                            **{k: d[k] for k in ("cap_distance", "cap_offset", "cap_alignment",
-                                                 "hang_tilt")
-                               if k in d})
+        return ToolPregrasp(**{**d, "distances": tuple(d["distances"]),
+                               "pregrasp": Pregrasp(p["joints"], tuple(p["palm_xyz"]),
+                                                    tuple(p["palm_rpy"]))})
     res = solve_tool_pregrasp(config, obj, req, hand_path)
     d = asdict(res)
     path.write_text(json.dumps(d, indent=1))
