@@ -178,3 +178,33 @@ def test_the_swing_steer_commands_the_loosening_pinch():
             fc = ph.command.fingers[k]
             assert fc.mode == "pinch" and fc.force == pytest.approx(loosen_depth(t))
             assert "spin" in fc.zero_weights  # a revolute joint about the pinch axis
+
+
+def test_the_phase_summary_gives_each_phase_its_ends():
+    """One entry per phase in the order they ran, with the tool's tilt and tip height and the
+    fingers' contact and distance where the phase ended."""
+    from types import SimpleNamespace
+
+    from hom.experiments.screwdriver import phase_summary
+
+    def step(t, phase, tilt_deg, tip, contact, dist):
+        X = np.eye(4)
+        X[:3, :3] = exp_so3(np.array([1.0, 0.0, 0.0]) * np.deg2rad(tilt_deg))
+        X[2, 3] = tip
+        return SimpleNamespace(t=t, phase=phase, object_pose=X, contact=contact,
+                               distance=dist)
+
+    log = [step(0.0, "press", 1.0, 0.001, {1: True, 3: True}, {1: -0.001, 3: -0.002}),
+           step(0.5, "press", 2.0, 0.0, {1: True, 3: True}, {1: -0.001, 3: -0.002}),
+           step(1.0, "release_0", 3.0, 0.0, {1: True}, {1: 0.0, 3: 0.02}),
+           step(1.5, "release_0", 9.0, 0.0005, {}, {1: 0.004, 3: 0.021})]
+    out = phase_summary(log)
+    assert [p["phase"] for p in out] == ["press", "release_0"]
+    assert out[0]["t"] == [0.0, 0.5] and out[1]["t"] == [1.0, 1.5]
+    assert out[0]["tilt_deg"] == pytest.approx([1.0, 2.0])
+    assert out[1]["tilt_deg"] == pytest.approx([3.0, 9.0])
+    assert out[0]["tip_mm"] == pytest.approx([1.0, 0.0])
+    assert out[1]["contact"] == {"1": False, "3": False, "2": False}
+    assert out[0]["contact"]["1"] and out[0]["contact"]["3"]
+    assert out[1]["distance_mm"] == {"1": 4.0, "3": 21.0}
+    assert phase_summary([]) == []

@@ -443,6 +443,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                            "cap_offset_mm": round(tp.cap_offset * 1e3, 2),
                            "cap_alignment": round(tp.cap_alignment, 3)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in ex.run.controller.timeline.transitions]
+    metrics["phases"] = phase_summary(log)
     metrics["build_s"] = round(ex.build_s, 2)
     metrics["profile"] = profile_summary(log, ex.wall_s)
     metrics["controller_update_median_ms"] = float(np.median([x.update_s for x in log]) * 1e3)
@@ -470,6 +471,31 @@ def turned_about_axis(poses: np.ndarray) -> np.ndarray:
     for i in range(1, len(poses)):
         dR = poses[i - 1, :3, :3].T @ poses[i, :3, :3]
         out[i] = out[i - 1] + float(log_so3(dR)[2])
+    return out
+
+
+def phase_summary(log) -> list[dict]:
+    """Where each phase of the run left the tool and the fingers, in the order they ran: its
+    name, start and end time (s), the tool's tilt (deg) and tip height (mm) at both ends, and
+    per finger of the experiment whether it was in contact at the end and its distance to the
+    tool (mm; negative: penetration). A failing run shows here where it went wrong."""
+    out: list[dict] = []
+    start = 0
+    for i in range(1, len(log) + 1):
+        if i < len(log) and log[i].phase == log[start].phase:
+            continue
+        a, b = log[start], log[i - 1]
+        out.append({
+            "phase": a.phase, "t": [round(a.t, 3), round(b.t, 3)],
+            "tilt_deg": [round(float(np.degrees(np.arccos(np.clip(x.object_pose[2, 2], -1.0,
+                                                                   1.0)))), 2)
+                         for x in (a, b)],
+            "tip_mm": [round(float(x.object_pose[2, 3]) * 1e3, 2) for x in (a, b)],
+            "contact": {str(k): bool(b.contact.get(k, False)) for k in (*PAIR, PUSHER)},
+            "distance_mm": {str(k): round(float(b.distance[k]) * 1e3, 2)
+                            for k in (*PAIR, PUSHER) if k in b.distance},
+        })
+        start = i
     return out
 
 
