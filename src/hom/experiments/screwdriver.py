@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
+from itertools import groupby
 from pathlib import Path
 
 import numpy as np
@@ -480,22 +481,17 @@ def phase_summary(log) -> list[dict]:
     per finger of the experiment whether it was in contact at the end and its distance to the
     tool (mm; negative: penetration). A failing run shows here where it went wrong."""
     out: list[dict] = []
-    start = 0
-    for i in range(1, len(log) + 1):
-        if i < len(log) and log[i].phase == log[start].phase:
-            continue
-        a, b = log[start], log[i - 1]
+    for name, steps in groupby(log, key=lambda x: x.phase):
+        steps = list(steps)
+        a, b = steps[0], steps[-1]
         out.append({
-            "phase": a.phase, "t": [round(a.t, 3), round(b.t, 3)],
-            "tilt_deg": [round(float(np.degrees(np.arccos(np.clip(x.object_pose[2, 2], -1.0,
-                                                                   1.0)))), 2)
-                         for x in (a, b)],
-            "tip_mm": [round(float(x.object_pose[2, 3]) * 1e3, 2) for x in (a, b)],
+            "phase": name, "t": [round(a.t, 3), round(b.t, 3)],
+            "tilt_deg": [round(float(np.degrees(tilt(x))), 2) for x in (a, b)],
+            "tip_mm": [round(tip_height(x) * 1e3, 2) for x in (a, b)],
             "contact": {str(k): bool(b.contact.get(k, False)) for k in (*PAIR, PUSHER)},
             "distance_mm": {str(k): round(float(b.distance[k]) * 1e3, 2)
                             for k in (*PAIR, PUSHER) if k in b.distance},
         })
-        start = i
     return out
 
 
