@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import hashlib
 import os
+import uuid
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -43,3 +45,20 @@ def entry_dir(kind: str, key: str) -> Path:
     d = cache_root() / kind / key
     d.mkdir(parents=True, exist_ok=True)
     return d
+
+
+def write_atomic(path: Path, write: Callable[[Path], object], suffix: str = "") -> Path:
+    """Write a cache file through ``write(tmp)`` and move it into place in one step.
+
+    The temporary name is unique to this writer (two runs filling the same entry at once,
+    e.g. two ``hom run`` on a fresh cache, each write their own and the last move wins;
+    with one shared name the first move took the other's file away). ``suffix`` ends the
+    temporary name (``np.savez`` appends ``.npz`` to names without it)."""
+    path = Path(path)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp{suffix}")
+    try:
+        write(tmp)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path

@@ -34,7 +34,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sh
 from pydrake.math import RigidTransform
 from scipy.spatial import ConvexHull
 
-from hom.cache import content_key, entry_dir
+from hom.cache import content_key, entry_dir, write_atomic
 from hom.errors import HomError
 from hom.estimation.surface import Surface
 from hom.geometry.remesh import (
@@ -307,9 +307,7 @@ def cached_shape_mesh(shape: Shape, target_edge: float) -> Part:
             pass  # a broken entry: rebuild it
     cache_stats.misses += 1
     V, F = shape_mesh(shape, target_edge)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, V=V, F=F)
-    tmp.replace(path)
+    write_atomic(path, lambda tmp: np.savez(tmp, V=V, F=F), suffix=".npz")
     return V, F
 
 

@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from hom.cache import content_key, entry_dir
+from hom.cache import content_key, entry_dir, write_atomic
 from hom.errors import HomError
 
 __all__ = [
@@ -173,9 +173,7 @@ def convex_decomposition(
     arrays = {"count": np.array(len(parts))}
     for i, (Vi, Fi) in enumerate(parts):
         arrays[f"V{i}"], arrays[f"F{i}"] = Vi, Fi
-    tmp = path.with_name("parts.tmp.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
+    write_atomic(path, lambda tmp: np.savez(tmp, **arrays), suffix=".npz")
     return parts
 
 

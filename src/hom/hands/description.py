@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hom.cache import content_key, entry_dir
+from hom.cache import content_key, entry_dir, write_atomic
 from hom.errors import HomError
 
 PREP_VERSION = "3"
@@ -190,8 +190,10 @@ def prepare_description(path: Path, palm: str | None, max_hull_vertices: int = 6
     convert_meshes(root, folder, convert_collisions=not max_hull_vertices)
     if max_hull_vertices:
         simplify_collisions(root, folder, max_hull_vertices, path)
-    out.write_text(ET.tostring(root, encoding="unicode"))
-    notes.write_text(json.dumps({"mesh_units": units, "warnings": warnings}))
+    text = ET.tostring(root, encoding="unicode")
+    write_atomic(out, lambda p: p.write_text(text))
+    write_atomic(notes, lambda p: p.write_text(json.dumps({"mesh_units": units,
+                                                           "warnings": warnings})))
     return Prepared(out, units, warnings)
 
 
@@ -365,7 +367,7 @@ def convert_meshes(root: ET.Element, folder: Path, convert_collisions: bool) -> 
                 out = folder / f"{Path(fn).stem}_{content_key(fn)[:8]}.obj"
                 tm = load_mesh(Path(fn))
                 tm.merge_vertices()
-                out.write_text(_obj_with_normals(tm))
+                write_atomic(out, lambda p, tm=tm: p.write_text(_obj_with_normals(tm)))
                 done[fn] = str(out)
             m.set("filename", done[fn])
 

@@ -48,7 +48,7 @@ from pydrake.systems.framework import DiagramBuilder
 from scipy.optimize import least_squares
 
 from hom import subassembly
-from hom.cache import content_key, entry_dir
+from hom.cache import content_key, entry_dir, write_atomic
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
 from hom.hands.pregrasp_scene import (
@@ -315,7 +315,7 @@ def pusher_pregrasp(config: HandConfig, cylinder: CylinderSpec | None = None,
         return PusherPregrasp(Pregrasp(p["joints"], tuple(p["palm_xyz"]), tuple(p["palm_rpy"])),
                               **d)
     res = solve_pusher_pregrasp(config, cyl, req, hand_path)
-    path.write_text(json.dumps(asdict(res), indent=1))
+    write_atomic(path, lambda p: p.write_text(json.dumps(asdict(res), indent=1)))
     return res
 
 

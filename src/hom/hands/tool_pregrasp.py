@@ -33,7 +33,7 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
-from hom.cache import content_key, entry_dir
+from hom.cache import content_key, entry_dir, write_atomic
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
 from hom.hands.pregrasp_scene import (
@@ -312,7 +312,7 @@ def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = No
                                                     tuple(p["palm_rpy"]))})
     res = solve_tool_pregrasp(config, obj, req, hand_path)
     d = asdict(res)
-    path.write_text(json.dumps(d, indent=1))
+    write_atomic(path, lambda p: p.write_text(json.dumps(d, indent=1)))
     return res
 
 

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hom.cache import content_key, entry_dir
+from hom.cache import content_key, entry_dir, write_atomic
 from hom.errors import HomError
 
 __all__ = ["ScrewdriverSpec", "MassProperties"]
@@ -221,11 +221,11 @@ class ScrewdriverSpec:
         for i, (Vp, Fp) in enumerate(parts):
             path = d / f"part_{i:03d}.obj"
             if not path.is_file():
-                _write_atomic(path, lambda p, Vp=Vp, Fp=Fp: write_obj(p, Vp, Fp))
+                write_atomic(path, lambda p, Vp=Vp, Fp=Fp: write_obj(p, Vp, Fp))
             out["parts"].append(path)
         if not out["visual"].is_file():
             N = self._mesh.vertex_normals()
-            _write_atomic(out["visual"], lambda p: _write_obj_normals(p, V, F, N))
+            write_atomic(out["visual"], lambda p: _write_obj_normals(p, V, F, N))
         return out
 
     # ------------------------------------------------------------------ poses
@@ -553,12 +553,6 @@ def _mass_properties(s: ScrewdriverSpec) -> MassProperties:
 
 
 # ---------------------------------------------------------------------- files
-def _write_atomic(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    tmp.replace(path)
-
-
 def _write_obj_normals(path: Path, V: Array, F: Faces, N: Array) -> None:
     lines = [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in V]
     lines += [f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in N]
