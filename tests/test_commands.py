@@ -51,3 +51,14 @@ def test_timeline_durations_and_events():
     assert not tl.finished
     tl.update(lambda tp: _obs(tp), 4.2)
     assert tl.finished
+
+
+def test_mark_flags_round_trip_and_to_mark_needs_hold():
+    c = Command(fingers={1: FingerCommand("pinch", force=0.01, mark=True),
+                         3: FingerCommand("hold", to_mark=True)})
+    d = Command.from_dict(c.to_dict())
+    assert d.finger(1).mark and not d.finger(1).to_mark
+    assert d.finger(3).to_mark and d.finger(3).mode == "hold"
+    assert "mark" not in FingerCommand("free").to_dict()  # unset flags stay out of records
+    with pytest.raises(HomError, match="mode 'hold'"):
+        FingerCommand("free", to_mark=True)

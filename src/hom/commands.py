@@ -44,10 +44,19 @@ class FingerCommand:
     # At the start of the phase, the finger's joint reference becomes its measured joints
     # (what built up against a contact no longer pushes once the force changes).
     settle: bool = False
+    # At the start of the phase, the controller keeps the finger's measured joints as its
+    # mark (a pose to come back to, e.g. where a turn started).
+    mark: bool = False
+    # With mode "hold": the finger's joint reference goes back to its mark (Results D's
+    # retract: "move back around the screwdriver to an offset pose").
+    to_mark: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in SUBASSEMBLIES:
             raise HomError(f"unknown sub-assembly {self.mode!r}; use one of {SUBASSEMBLIES}")
+        if self.to_mark and self.mode != "hold":
+            raise HomError(f"to_mark moves a held finger's joints; its mode is {self.mode!r}, "
+                           "use mode 'hold'")
         object.__setattr__(self, "v_ref", _vec6(self.v_ref, "finger v_ref"))
         if not np.isfinite(self.force):
             raise HomError("finger force must be finite")
@@ -55,8 +64,9 @@ class FingerCommand:
     def to_dict(self) -> dict:
         d = {"mode": self.mode, "v_ref": self.v_ref.tolist(), "force": float(self.force),
              "zero_weights": list(self.zero_weights)}
-        if self.settle:
-            d["settle"] = True
+        for flag in ("settle", "mark", "to_mark"):
+            if getattr(self, flag):
+                d[flag] = True
         return d
 
     @classmethod
@@ -64,7 +74,8 @@ class FingerCommand:
         return cls(mode=d.get("mode", "hold"), v_ref=d.get("v_ref"),
                    force=float(d.get("force", 0.0)),
                    zero_weights=tuple(d.get("zero_weights", ())),
-                   settle=bool(d.get("settle", False)))
+                   settle=bool(d.get("settle", False)), mark=bool(d.get("mark", False)),
+                   to_mark=bool(d.get("to_mark", False)))
 
 
 HOLD = FingerCommand()

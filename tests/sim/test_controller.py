@@ -277,3 +277,57 @@ def test_a_settling_finger_takes_its_measured_joints_as_its_reference(tmp_path, 
     first = {p: next(x for x in log if x.phase == p) for p in ("keep", "settled")}
     assert error(first["keep"]) > 1e-3  # the move left a tracking error
     assert error(first["settled"]) < 1e-9
+
+
+def test_a_pusher_under_a_force_command_comes_down_until_contact(run, monkeypatch):
+    """Out of contact, a pusher commanded a force approaches along its normal at
+    ``pusher_approach_speed`` (past the anti-windup clamp), under its position loop: its
+    joint reference is not released, and the planned joint velocities move it."""
+    c, cctx, ds, x = _frozen(run)
+    cmd = Command(fingers={2: FingerCommand("pusher", force=0.006)})
+    monkeypatch.setattr(c.timeline, "update", lambda obs_fn, t: cmd)
+    xd_before = ds.get_vector(0).value().copy()
+    c._update(cctx, ds)
+    rec = c.log.pop()
+    assert not rec.contact[2]
+    assert rec.v_ref[2][SEP] == c.gains.pusher_approach_speed > 0.0
+    f = c.fingers[1]
+    assert np.linalg.norm(rec.u_ref[f.hand_pos]) > 0.0
+    nh = len(c.hand_q)
+    theta_ref = np.clip(xd_before[:nh] + CONTROL_PERIOD * rec.u_ref, c.lower, c.upper)
+    np.testing.assert_array_equal(rec.theta_ref, theta_ref)  # integrated, not released
+
+
+def test_a_held_finger_goes_back_to_its_mark(tmp_path, monkeypatch):
+    """FingerCommand.mark keeps the finger's joints at its phase's start; a later "hold" with
+    to_mark brings it back there (within a hundredth of a radian), its joint reference
+    moving at no more than mark_speed."""
+    monkeypatch.setenv("HOM_CACHE_DIR", str(tmp_path / "hom-cache"))
+    import gc
+
+    from hom.gcf import contact_velocity
+
+    move = FingerCommand("free", v_ref=contact_velocity(slide_y=0.02), mark=True)
+    back = FingerCommand("hold", to_mark=True)
+    tl = Timeline([Phase("settle", Command(), 0.1), Phase("move", Command(fingers={2: move}), 0.3),
+                   Phase("back", Command(fingers={2: back}), 0.6)])
+    r = build_run(load_hand("custom_a"), tl)
+    try:
+        advance(r, tl.total_duration, progress=False)
+        c = r.controller
+        log, hp, hand_q = c.log, np.array(c.fingers[1].hand_pos), np.array(c.hand_q)
+        mark, speed = c.marks[2].copy(), c.gains.mark_speed
+    finally:
+        r.close()
+    del r
+    gc.collect()
+    start = next(x for x in log if x.phase == "move")
+    np.testing.assert_allclose(mark, start.q[hand_q][hp], atol=1e-12)  # measured at its start
+    moved = [x for x in log if x.phase == "move"][-1]
+    assert np.abs(moved.q[hand_q][hp] - mark).max() > 0.05  # the slide took it away
+    backs = [x for x in log if x.phase == "back"]
+    rates = [np.abs(x.u_ref[hp]).max() for x in backs]
+    assert max(rates) <= speed + 1e-12 and max(rates) > 0.5 * speed
+    end = backs[-1]
+    assert np.abs(end.q[hand_q][hp] - mark).max() < 0.01
+    assert np.abs(end.theta_ref[hp] - mark).max() < 1e-3

@@ -71,6 +71,7 @@ from hom.subassembly import (
 )
 
 CONTROL_PERIOD = 0.002
+MARK_TIME = 0.05  # s, the time constant of a held finger's joints going back to its mark
 _KV = JacobianWrtVariable.kV  # (an enum look-up per call costs ~0.3 us)
 
 
@@ -83,6 +84,11 @@ class ControllerGains:
     antiwindup_distance: float = 0.003
     contact_query_distance: float = 0.002  # compute contact patches below this distance
     impedance_engage_distance: float = 0.006  # a force command acts below this distance
+    # m/s: a pusher under a force command, not yet in contact, approaches along its normal
+    # at this speed (its impedance force alone stopped custom_a's finger 2 3.5 mm short of
+    # the screwdriver's cap)
+    pusher_approach_speed: float = 0.01
+    mark_speed: float = 1.0  # rad/s, at most, of a held finger's joints going to its mark
     k_impedance: float = 250.0  # N/m: force = k (reference penetration - penetration)
 
 
@@ -196,6 +202,7 @@ class HomController(LeafSystem):
         # Observations about the object's long axis (its z) for free fingers, used by the
         # screwdriver's retract phases: off by default, they cost a frame per free finger.
         self.observe_tool_axis = observe_tool_axis
+        self.marks: dict[int, np.ndarray] = {}  # finger -> the joints kept by FingerCommand.mark
         # The scene's plant is also the dynamics model, evaluated in a context of its own.
         self.scene = scene
         self.plant = scene.plant
@@ -661,6 +668,9 @@ class HomController(LeafSystem):
         extra = self._pinch_observations(T_PB0, witness, X_WO, X_WP, plan)
         if self.observe_tool_axis:
             extra.update(self._tool_axis_observations(witness, X_WO, plan))
+        for k, mark in self.marks.items():  # how far each marked finger is from its mark
+            extra[f"mark_error_{k}"] = float(np.max(np.abs(theta[self.fingers[k - 1].hand_pos]
+                                                           - mark)))
         obs_fn = lambda tp: Observation(  # noqa: E731
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
             object_height=float(X_WO[2, 3]), extra=extra, object_pose=X_WO, palm_pose=X_WP)
@@ -672,9 +682,18 @@ class HomController(LeafSystem):
             # A phase starts: fingers commanded to settle take their measured joints as
             # their reference (the tracking error built up against a contact is dropped).
             for k, fc in cmd.fingers.items():
+                hp = self.fingers[k - 1].hand_pos
                 if fc.settle:
-                    hp = self.fingers[k - 1].hand_pos
                     theta_ref[hp] = theta[hp]
+                if fc.mark:
+                    self.marks[k] = theta[hp].copy()
+        for k, fc in cmd.fingers.items():
+            if fc.to_mark and k in self.marks:
+                # A held finger going back to its mark: its joint reference moves there at
+                # up to mark_speed (u_ref is also the joints' velocity feed-forward).
+                hp = self.fingers[k - 1].hand_pos
+                u_ref[hp] = np.clip((self.marks[k] - theta_ref[hp]) / MARK_TIME,
+                                    -self.gains.mark_speed, self.gains.mark_speed)
 
         # (q, v: views of the state's fresh copy x; V_PB0 is not written after this)
         rec = StepLog(t=t, phase=self.timeline.phase.name, q=q, v=v, theta_ref=theta_ref,
@@ -737,7 +756,12 @@ class HomController(LeafSystem):
             v_ref = fc.v_ref.copy()
             if fc.mode == "pinch" and v_sep_shared is not None:
                 v_ref[SEP] = v_sep_shared
-            if fc.force > 0.0:
+            if fc.force > 0.0 and fc.mode == "pusher" and not in_contact:
+                # A pusher under a force command comes down on the object (past the
+                # anti-windup clamp: the impedance takes the normal over at the contact).
+                # (The same for pinching fingers dropped wuji's tool in a release.)
+                v_ref[SEP] = self.gains.pusher_approach_speed
+            elif fc.force > 0.0:
                 # Under a force command the normal direction belongs to the impedance
                 # controller.
                 v_ref[SEP] = 0.0
@@ -789,12 +813,10 @@ class HomController(LeafSystem):
         tau_extra = self._zeros_h
         if imp:
             # Pinch and tripod fingers regulate their normal force; a pusher in contact drives
-            # the object kinematically (eq. 3) with the impedance force on top. A pusher not
-            # yet in contact is released too: its force, not the position loop holding
-            # v_sep = 0, closes the last millimetres (held, it stopped 2-3 mm short).
+            # the object kinematically (eq. 3) with the impedance force on top; a pusher not
+            # yet in contact approaches (``pusher_approach_speed``) under its position loop.
             self._release_normal({k: v_ for k, v_ in imp.items()
-                                  if cmd.finger(k).mode in ("pinch", "tripod")
-                                  or (cmd.finger(k).mode == "pusher" and not rec.contact[k])},
+                                  if cmd.finger(k).mode in ("pinch", "tripod")},
                                  theta, theta_ref)
             tau_extra = self._impedance(imp, forces)
         # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
