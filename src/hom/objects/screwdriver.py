@@ -90,9 +90,13 @@ class ScrewdriverSpec:
     nose_length: float = 0.005
     n_flutes: int = 6
     flute_depth: float = 0.0004
-    cap_diameter: float = 0.0105
+    # nearly as wide as the flute grooves, with a small fillet: a flat top 5 mm in radius,
+    # where the pads of fingers 2 that cannot reach the centre land (4-5 mm off the axis on
+    # wuji and custom_a); on the rim of a 10.5 mm cap with a 1.5 mm fillet their press
+    # pushed the standing tool over
+    cap_diameter: float = 0.011
     cap_length: float = 0.006
-    cap_fillet: float = 0.0015
+    cap_fillet: float = 0.0005
     plastic_density: float = 1150.0  # kg/m^3 (cellulose acetate / ABS)
     steel_density: float = 7850.0
     friction: float = 1.0
@@ -423,22 +427,26 @@ def _stations(s: ScrewdriverSpec) -> tuple[list[Array], int]:
     k = max(1, math.ceil(body / h))
     for z in np.linspace(zh + s.nose_length, s.z_cap, k + 1)[1:]:
         rings.append(_fluted_ring(R, d, nf, float(z), n_h))
-    # the handle's back face down to the cap (flat): rings blend the fluted outline to a circle
-    # (at least half the handle's count: the step is only tenths of a millimetre at a groove)
+    # the handle's back face down to the cap: rings blend the fluted outline to a circle (at
+    # least half the handle's count: the step is only tenths of a millimetre at a groove).
+    # Flat, unless the cap is nearly as wide as the grooves: the face is then only tenths of
+    # a millimetre wide there, and it rises by ``lift`` to the cap (a shallow shoulder), so
+    # the triangles across it are not slivers (5.6 deg at 0.1 mm, flat).
     n_c = max(_circle_count(rc, h, minimum=MIN_AROUND), _blend_count(n_h, 0, 0.5))
+    zf = s.z_cap + s.cap_length - s.cap_fillet
+    lift = float(np.clip(0.5 * h - ((R - d) - rc), 0.0, 0.5 * (zf - s.z_cap)))
     r_out = np.linalg.norm(rings[-1][:, :2], axis=1)
     k = max(1, math.ceil((r_out.max() - rc) / (2 * math.pi * R / n_h)))
     for j in range(1, k):
         t = j / k
-        rings.append(_fluted_ring(rc + (R - rc) * (1 - t), d * (1 - t), nf, s.z_cap,
+        rings.append(_fluted_ring(rc + (R - rc) * (1 - t), d * (1 - t), nf, s.z_cap + lift * t,
                                   _blend_count(n_h, n_c, t)))
-    rings.append(_ring(rc, s.z_cap, n_c))
+    rings.append(_ring(rc, s.z_cap + lift, n_c))
     # the cap's side, then the fillet, then the flat top
-    zf = s.z_cap + s.cap_length - s.cap_fillet
-    side = zf - s.z_cap
+    side = zf - s.z_cap - lift
     if side > 1e-9:
         k = max(1, math.ceil(side / h))
-        for z in np.linspace(s.z_cap, zf, k + 1)[1:]:
+        for z in np.linspace(s.z_cap + lift, zf, k + 1)[1:]:
             rings.append(_ring(rc, float(z), n_c))
     k = max(2, math.ceil(0.5 * math.pi * s.cap_fillet / (0.7 * h)))
     for phi in np.linspace(0.0, 0.5 * math.pi, k + 1)[1:]:
