@@ -1,4 +1,5 @@
-"""Experiment 4's loading steer without a simulation: the palm levels the pinch axis."""
+"""Experiment 4's steers without a simulation: the palm sets the tool upright across the
+pinch axis; the wield's turn and retract."""
 
 from __future__ import annotations
 
@@ -6,43 +7,83 @@ import numpy as np
 import pytest
 
 from hom.commands import Observation
-from hom.experiments.screwdriver import level_pinch_twist
 from hom.spatial import exp_so3, rotation_from_rpy
 
 
-def _obs(x_M: np.ndarray, R_WP: np.ndarray) -> Observation:
+def _obs(x_M: np.ndarray, R_WP: np.ndarray, R_WO: np.ndarray) -> Observation:
     X_WP = np.eye(4)
     X_WP[:3, :3] = R_WP
+    X_WO = np.eye(4)
+    X_WO[:3, :3] = R_WO
     extra = {f"pinch_axis_{c}": float(v) for c, v in zip("xyz", x_M, strict=True)}
     return Observation(t=0.0, t_phase=0.0, distances={}, in_contact={}, object_height=0.1,
-                       extra=extra, object_pose=np.eye(4), palm_pose=X_WP)
+                       extra=extra, object_pose=X_WO, palm_pose=X_WP)
 
 
-@pytest.mark.parametrize("slope_deg", [10.0, -16.6, 3.0])
-def test_the_palm_turn_lowers_the_pinch_axis_slope(slope_deg):
-    """Turning the palm (and the pinch with it) by the commanded body twist for a short time
-    reduces the pinch axis's slope, at twice the slope per second (capped)."""
+def _hanging(x_M: np.ndarray, across: float, about: float) -> np.ndarray:
+    """A tool orientation whose z is tilted ``about`` x_M and ``across`` it (about h)."""
+    h = np.cross([0.0, 0.0, 1.0], x_M)
+    h /= np.linalg.norm(h)
+    return exp_so3(h * across) @ exp_so3(x_M * about)
+
+
+@pytest.mark.parametrize(("slope_deg", "across_deg"), [(10.0, 13.0), (-16.6, -5.0),
+                                                         (3.0, 30.0), (0.0, -2.0)])
+def test_the_palm_turn_sets_the_tool_upright_across_the_pinch(slope_deg, across_deg):
+    """Turning the palm (and the pinch and the tool with it) by the commanded body twist for a
+    short time reduces the tool's tilt about the horizontal normal to the pinch axis at twice
+    that tilt per second (capped at 40 deg/s), and barely moves its tilt about the axis."""
+    from hom.experiments.screwdriver import tilt_across_pinch, upright_palm_twist
+    from hom.subassembly import tilt_about
+
     R_WP = rotation_from_rpy(np.array([0.3, -1.1, 2.0]))
-    a = np.deg2rad(slope_deg)
-    x_M = np.array([np.cos(a) * np.cos(0.7), np.cos(a) * np.sin(0.7), np.sin(a)])
-    V = level_pinch_twist(_obs(x_M, R_WP))
+    s = np.deg2rad(slope_deg)
+    x_M = np.array([np.cos(s) * np.cos(0.7), np.cos(s) * np.sin(0.7), np.sin(s)])
+    a = np.deg2rad(across_deg)
+    R_WO = _hanging(x_M, a, 0.05)
+    o = _obs(x_M, R_WP, R_WO)
+    assert tilt_across_pinch(o)[0] == pytest.approx(a, abs=1e-3)  # (about x_M: 0.05 rad)
+    a = tilt_across_pinch(o)[0]
+    V = upright_palm_twist(o)
     assert np.allclose(V[3:], 0.0)
-    dt = 1e-3
-    R_new = R_WP @ exp_so3(V[:3] * dt)  # body twist: the palm (and M with it) turns
-    x_new = R_new @ R_WP.T @ x_M
-    rate = (np.arcsin(x_new[2]) - a) / dt
-    assert rate == pytest.approx(-min(2.0 * a, np.deg2rad(40.0)) if a > 0
-                                 else -max(2.0 * a, -np.deg2rad(40.0)), rel=1e-3)
-    # The turn is about a horizontal axis normal to x_M: x_M's azimuth does not change.
-    az0, az1 = np.arctan2(x_M[1], x_M[0]), np.arctan2(x_new[1], x_new[0])
-    assert az1 == pytest.approx(az0, abs=1e-9)
+    dt = 1e-4
+    dR = R_WP @ exp_so3(V[:3] * dt) @ R_WP.T  # body twist: the palm, M and the tool turn
+    o_new = _obs(dR @ x_M, dR @ R_WP, dR @ R_WO)
+    rate = (tilt_across_pinch(o_new)[0] - a) / dt
+    assert rate == pytest.approx(-np.clip(2.0 * a, -np.deg2rad(40.0), np.deg2rad(40.0)),
+                                 rel=1e-3, abs=1e-9)
+    about0 = tilt_about(x_M, R_WO[:, 2])
+    about1 = tilt_about(dR @ x_M, (dR @ R_WO)[:, 2])
+    assert abs(about1 - about0) < 0.05 * abs(rate) * dt + 1e-12  # (a small coupling)
+
+
+@pytest.mark.parametrize(("tilt_deg", "speed"), [(8.0, -0.03), (30.0, 0.0), (0.5, -0.005)])
+def test_the_gripping_palm_sets_the_tool_upright_while_it_descends(tilt_deg, speed):
+    """Gripped, the tool turns with the palm: the commanded palm body twist, applied for a
+    short time, reduces the tool's tilt at twice the tilt per second (capped at 40 deg/s) and
+    moves the palm's origin straight down at ``speed``."""
+    from hom.experiments.screwdriver import held_upright_twist, tilt
+
+    R_WP = rotation_from_rpy(np.array([0.3, -1.1, 2.0]))
+    R_WO = exp_so3(np.array([np.cos(0.4), np.sin(0.4), 0.0]) * np.deg2rad(tilt_deg))
+    o = _obs(np.array([1.0, 0.0, 0.0]), R_WP, R_WO)
+    V = held_upright_twist(o, speed)
+    dt = 1e-4
+    dR = R_WP @ exp_so3(V[:3] * dt) @ R_WP.T
+    rate = (tilt(_obs(np.array([1.0, 0.0, 0.0]), dR @ R_WP, dR @ R_WO)) - tilt(o)) / dt
+    a = np.deg2rad(tilt_deg)
+    assert rate == pytest.approx(-min(2.0 * a, np.deg2rad(40.0)), rel=1e-3)
+    assert R_WP @ V[3:] == pytest.approx([0.0, 0.0, speed], abs=1e-12)
 
 
 def test_no_pinch_axis_no_turn():
-    o = _obs(np.array([1.0, 0.0, 0.0]), np.eye(3))
+    o = _obs(np.array([1.0, 0.0, 0.0]), np.eye(3), np.eye(3))
+    from hom.experiments.screwdriver import upright_palm_twist
+
     o.extra.clear()
-    assert np.allclose(level_pinch_twist(o), 0.0)
-    assert np.allclose(level_pinch_twist(_obs(np.array([0.0, 0.0, 1.0]), np.eye(3))), 0.0)
+    assert np.allclose(upright_palm_twist(o), 0.0)
+    assert np.allclose(upright_palm_twist(_obs(np.array([0.0, 0.0, 1.0]), np.eye(3),
+                                               np.eye(3))), 0.0)
 
 
 # ---------------------------------------------------------------------- the wield's steers
@@ -208,3 +249,50 @@ def test_the_phase_summary_gives_each_phase_its_ends():
     assert out[0]["contact"]["1"] and out[0]["contact"]["3"]
     assert out[1]["distance_mm"] == {"1": 4.0, "3": 21.0}
     assert phase_summary([]) == []
+
+
+# ---------------------------------------------------------------------- the recentring retract
+def _palm_tool_obs(X_WP: np.ndarray, X_WO: np.ndarray, marks: float = 0.0) -> Observation:
+    return Observation(t=0.0, t_phase=0.1, distances={1: 0.005, 2: 0.0, 3: 0.005},
+                       in_contact={1: False, 2: True, 3: False}, object_height=0.0,
+                       extra={"mark_error_1": marks, "mark_error_3": marks},
+                       object_pose=X_WO, palm_pose=X_WP)
+
+
+def test_the_recentring_palm_brings_the_tool_back_to_its_place_and_finger_2_stays_put():
+    """The tool 2 mm off where it was in the palm frame at the turn's start: the commanded
+    palm body twist, applied for a short time, shrinks that offset at RECENTRE_GAIN times it
+    (capped at RECENTRE_MAX), and the object twist reference handed to finger 2 is the still
+    tool's body twist relative to the moving palm (finite step); fingers 1 and 3 are held on
+    their way to their marks."""
+    from hom.experiments import screwdriver as S
+    from hom.spatial import exp_twist, inv_T, log_T
+
+    station = 0.11
+    X_WP = np.eye(4)
+    X_WP[:3, :3] = rotation_from_rpy(np.array([0.4, -0.9, 2.2]))
+    X_WP[:3, 3] = [0.01, -0.02, 0.2]
+    X_WO = np.eye(4)
+    X_WO[:3, :3] = exp_so3(np.array([0.03, -0.02, 1.1]))
+    o = _palm_tool_obs(X_WP, X_WO)
+    anchor = S.station_in_palm(o, station) + X_WP[:3, :3].T @ np.array([0.002, -0.001, 0.0])
+    cmd = S.recentre_steer(lambda: anchor, station)(o, None)
+    assert cmd.fingers[1].to_mark and cmd.fingers[3].to_mark
+    assert cmd.fingers[S.PUSHER] is S.FOLLOW
+    h = 1e-5
+    X_WP_h = X_WP @ exp_twist(cmd.palm_twist * h)  # the palm's body twist
+    off0 = S.station_in_palm(o, station) - anchor
+    off1 = S.station_in_palm(_palm_tool_obs(X_WP_h, X_WO), station) - anchor
+    expected = min(S.RECENTRE_GAIN * np.linalg.norm(off0), S.RECENTRE_MAX)
+    assert (np.linalg.norm(off0) - np.linalg.norm(off1)) / h == pytest.approx(expected,
+                                                                             rel=1e-4)
+    T_PO0, T_PO1 = inv_T(X_WP) @ X_WO, inv_T(X_WP_h) @ X_WO
+    V = log_T(inv_T(T_PO0) @ T_PO1) / h  # the tool's body twist relative to the palm
+    np.testing.assert_allclose(V, cmd.object_twist, atol=1e-6)
+    # There: no motion, and the retract's event holds once the marks are reached too.
+    cmd = S.recentre_steer(lambda: S.station_in_palm(o, station), station)(o, None)
+    assert np.allclose(cmd.palm_twist, 0.0) and np.allclose(cmd.object_twist, 0.0)
+    done = S.recentred(lambda: S.station_in_palm(o, station), station)
+    assert done(o)
+    assert not done(_palm_tool_obs(X_WP, X_WO, marks=0.1))
+    assert not S.recentred(lambda: anchor, station)(o)

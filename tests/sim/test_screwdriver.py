@@ -60,11 +60,14 @@ def wuji_full(tmp_path_factory):
 
 @pytest.mark.slow
 def test_wuji_screwdriver_picked_and_lowered(wuji_full):
-    """What works today: the pick, the descent to the table, the files."""
+    """What works today: the pick, the load upright (measured 0.27 deg: the palm turns the
+    tool upright across the pinch axis, then, gripped, about any axis), the descent to the
+    table, the files."""
     res, out = wuji_full
     m = res.metrics
     assert (out / "animation.html").is_file() and (out / "screwdriver-snapshots.png").is_file()
     assert m["picked"], m
+    assert m["loaded_tilt_deg"] < 2.0, m
     names = [n for _, n in m["transitions"]]
     assert "press" in names and "turn_1" in names
 
@@ -88,12 +91,13 @@ def custom_a_full(tmp_path_factory):
 
 @pytest.mark.slow
 def test_custom_a_screwdriver_meets_the_issue_checks(custom_a_full):
-    """custom_a picks, loads and wields the tool (issue 8's checks; measured 3.9 deg, 1.0,
-    4 cycles, 100 deg). Finger 2 waits over the cap but does not reach it: the tool stands on
-    its blade alone while fingers 1 and 3 retract."""
+    """custom_a picks, loads and wields the tool (issue 8's checks; measured 0.23 deg, 1.0,
+    6 cycles, 150 deg), finger 2 pressing the cap whenever fingers 1 and 3 have let go."""
     res, out = custom_a_full
     m = res.metrics
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
     assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
     assert res.success
+    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
+    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
     assert m["pregrasp"]["hang_tilt_deg"] < 10.0  # the level pinch axis

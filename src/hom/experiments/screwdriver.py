@@ -13,15 +13,18 @@ The same weights and gains as the other experiments; every phase change is an ev
 * **load**: the pinch loosens (``w_spin`` zero: a revolute joint) until the tool swings about
   the pinch axis to within ``HANG_DEG`` of vertical under gravity, its cap rising under
   finger 2; finger 2 comes down on the cap and, as a pusher (eq. 3), turns the tool with
-  ``s`` toward vertical while the palm levels the pinch axis; the pinch grips again and the
-  palm moves down until the tip touches the table;
-* **wield**: finger 2 presses the tool against the table through the cap; fingers 1 and 3,
-  their joint references settled, slide to opposite places around the handle if the load
-  left them apart (``centre``), then turn the tool about its long axis (object body ``w_z``
-  reference, with corrections that keep it upright and on the table, :func:`turn_twist`)
-  until the turn reaches ``TURN_DEG``; they ease the pinch, let go, slide back around the
-  handle by the angle turned to opposite places (:func:`retract_targets`), close and pinch
-  again, and turn again: ``CYCLES`` turns.
+  ``s`` toward vertical while the palm turns it upright about the horizontal normal to the
+  pinch axis; the pinch grips again and the palm, keeping the tool upright, moves down until
+  the tip touches the table;
+* **wield**: finger 2 presses the tool against the table through the cap's flat top;
+  fingers 1 and 3 first regrasp at opposite places around the handle (ease, let go, slide
+  around it, close: :func:`retract_targets`), then turn the tool about its long axis
+  (object body ``w_z`` reference, with corrections that keep it upright and on the table,
+  :func:`turn_twist`) while finger 2, pressing, goes with the cap (:data:`FOLLOW`), until
+  the turn reaches ``TURN_DEG`` (or stalls); they ease the pinch and let go, go back in
+  joint space to their pose when that turn started (:data:`TO_MARK`) while the palm puts
+  the tool back where it was relative to the hand then (:func:`recentre_steer`), close and
+  pinch again, and turn again: ``CYCLES`` turns.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ from hom.hands.tool_pregrasp import ToolPinchRequest, tool_pregrasp
 from hom.objects.rest import OnRest
 from hom.objects.screwdriver import ScrewdriverSpec
 from hom.spatial import cross3
+from hom.subassembly import tilt_about
 
 NAME = "screwdriver"
 PAIR = (1, 3)
@@ -76,8 +80,11 @@ TIP_GAIN = 2.0  # 1/s, the turn's correction of the tip's height
 TIP_MAX = 0.005  # m/s
 TURN_DEG = 25.0  # per turn, at most
 APART_DEG = 45.0  # a turn also ends when fingers 1 and 3 are this far from opposite
-CYCLES = 4  # turns (the paper: "repeated multiple times"; the issue asks for 3)
+CYCLES = 6  # turns (the paper: "repeated multiple times"; the issue asks for 3)
+STALL = 0.2  # a turn ends when it turns less than this fraction of TURN_RATE ...
+STALL_S = 0.3  # s, ... over this long
 ALIGNED_DEG = 3.0
+REGRIP_S = 0.5  # s, the pinch tightening once the tool is upright
 HANG_DEG = 8.0  # the swing ends this near vertical: finger 2 then comes down on the cap
 CAP_WAIT = 0.008  # m, finger 2's pad over where the cap's top will be once the tool hangs
 TIP_CONTACT = 0.0008  # m, tip height that counts as touching the table
@@ -121,9 +128,9 @@ def _cmd(pinch: FingerCommand | None = None, f2: FingerCommand | None = None, *,
 
 
 def _pinch(force: float, v_sep: float = 0.0, zero: tuple[str, ...] = (),
-           settle: bool = False) -> FingerCommand:
+           settle: bool = False, mark: bool = False) -> FingerCommand:
     return FingerCommand("pinch", v_ref=_v(sep=v_sep), force=force, zero_weights=zero,
-                         settle=settle)
+                         settle=settle, mark=mark)
 
 
 # Fingers 1 and 3 letting go: only v_sep counts (wuji's thumb, asked to keep its slide and
@@ -131,9 +138,12 @@ def _pinch(force: float, v_sep: float = 0.0, zero: tuple[str, ...] = (),
 LET_GO = FingerCommand("free", v_ref=_v(sep=-LINEAR_STEP), zero_weights=("angular", "slide"))
 # Finger 2 as a pusher with s = 0 presses along its normal; the tool may spin under it.
 PRESS = FingerCommand("pusher", force=PUSH_DEPTH, zero_weights=("roll", "spin"))
-CENTRE_DEPTH = 0.006  # m (~1.5 N), the pinch while its fingers slide to opposite places
-CENTRE_SPEED = 0.005  # m/s, their sliding speed around the handle
-CENTRED_DEG = 6.0
+# Finger 2 while fingers 1 and 3 turn the tool: it presses as in PRESS and its contact goes
+# with the cap (a free finger follows the object twist reference), as under a swivel cap. Held
+# still, its friction on the cap turning under it pushed the top sideways and tipped the tool
+# in the turn (wuji, custom_b: 2 -> 9 deg; custom_a, whose finger 2 stayed 3.5 mm above the
+# cap, turned upright).
+FOLLOW = FingerCommand("free", force=PUSH_DEPTH, zero_weights=("roll", "spin"))
 EASE_S = 0.4  # s, the pinch eases to EASED_DEPTH before letting go (no kick at the release)
 EASED_DEPTH = 0.002  # m (~0.5 N)
 
@@ -159,29 +169,78 @@ def loosen_steer(o: Observation, ph: Phase) -> Command:
 
 def align_steer(o: Observation, ph: Phase) -> Command:
     """Finger 2 turns the tool about the pinch axis toward vertical: ``s`` proportional to the
-    signed tilt about M's x, capped at the paper's 40 deg/s step. The palm levels the pinch
-    axis meanwhile (turning about the horizontal normal to it): with the axis sloped, the
-    tool hangs off vertical by the slope whatever ``s`` does (wuji: 16.6 deg)."""
+    signed tilt about M's x, capped at the paper's 40 deg/s step. The palm meanwhile sets the
+    tool upright about the horizontal normal to the pinch axis (:func:`upright_palm_twist`),
+    the tilt no ``s`` reaches. (Levelling the pinch axis instead left wuji's tool 13 deg off
+    vertical: its pinch is not perpendicular to the tool.)"""
     a = float(o.extra.get("tilt_about_pinch", 0.0))
     s = float(np.clip(-4.0 * a, -ANGULAR_STEP, ANGULAR_STEP))
     return _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS, s=s,
-                palm_twist=level_pinch_twist(o))
+                palm_twist=upright_palm_twist(o))
 
 
-def level_pinch_twist(o: Observation) -> np.ndarray:
-    """The palm body twist that levels the pinch axis ``x_M``: rotation about the horizontal
-    ``h = z x x_M`` (a positive turn lowers ``x_M``'s upward part) at twice its slope
-    (``pinch_incline``, rad/s), capped at 40 deg/s."""
+def tilt_across_pinch(o: Observation) -> tuple[float, np.ndarray] | None:
+    """The tool's long axis from the vertical about ``h = z x x_M``, the horizontal normal to
+    the pinch axis (rad, signed about ``h``: 0 upright), and ``h`` (world); None before the
+    pinch axis is observed. A pinch whose contacts sit at different heights along the tool
+    holds it off perpendicular to ``x_M``: with ``x_M`` level it then leans about ``h`` by
+    that much (wuji: 13 deg), which no ``s`` (a turn about ``x_M``) can take out."""
     x = np.array([o.extra.get(f"pinch_axis_{c}", np.nan) for c in "xyz"])
-    if o.palm_pose is None or not np.all(np.isfinite(x)):
-        return np.zeros(6)
+    if not np.all(np.isfinite(x)):
+        return None
     h = cross3((0.0, 0.0, 1.0), x)
-    n = np.linalg.norm(h)
+    n = float(np.linalg.norm(h))
     if n < 1e-6:
+        return None
+    h = h / n
+    return tilt_about(h, o.object_pose[:3, 2]), h
+
+
+def upright_palm_twist(o: Observation) -> np.ndarray:
+    """The palm body twist that sets the tool upright about ``h`` (:func:`tilt_across_pinch`):
+    the pinch holds the tool about every axis but ``x_M``, so the tool turns with the palm
+    about ``h``, here at twice its tilt about ``h`` (rad/s), capped at 40 deg/s; the pinch
+    axis then slopes by what the pinch lacks of being perpendicular to the tool (the tool
+    still hangs vertical from it: its swing about ``x_M`` is ``s``'s and gravity's)."""
+    th = tilt_across_pinch(o)
+    if o.palm_pose is None or th is None:
         return np.zeros(6)
-    rate = float(np.clip(2.0 * np.arcsin(np.clip(x[2], -1.0, 1.0)), -ANGULAR_STEP,
-                         ANGULAR_STEP))
-    return np.concatenate([o.palm_pose[:3, :3].T @ (rate * h / n), np.zeros(3)])
+    a, h = th
+    rate = float(np.clip(-2.0 * a, -ANGULAR_STEP, ANGULAR_STEP))
+    return np.concatenate([o.palm_pose[:3, :3].T @ (rate * h), np.zeros(3)])
+
+
+def held_upright_twist(o: Observation, speed: float = 0.0) -> np.ndarray:
+    """The palm body twist while the pinch grips the tool (it turns with the palm about every
+    axis): a turn that sets the tool upright, at twice its tilt (rad/s, capped at 40 deg/s),
+    and a vertical velocity ``speed`` (m/s, world z) of the palm."""
+    if o.palm_pose is None:
+        return np.zeros(6)
+    z = o.object_pose[:3, 2]
+    a = cross3(z, (0.0, 0.0, 1.0))  # a turn about z x up takes z toward up
+    n = float(np.linalg.norm(a))
+    w = np.zeros(3)
+    if n > 1e-9:
+        w = a / n * min(2.0 * float(np.arctan2(n, z[2])), ANGULAR_STEP)
+    R = o.palm_pose[:3, :3]
+    return np.concatenate([R.T @ w, R.T @ np.array([0.0, 0.0, speed])])
+
+
+def regrip_steer(o: Observation, ph: Phase) -> Command:
+    """The pinch tightens from ``LOOSE_DEPTH`` to ``GRIP_DEPTH`` over ``REGRIP_S`` while
+    finger 2 and the palm keep the tool upright as in :func:`align_steer` (an abrupt squeeze
+    tipped wuji's upright tool 3.5 deg)."""
+    a = float(o.extra.get("tilt_about_pinch", 0.0))
+    s = float(np.clip(-4.0 * a, -ANGULAR_STEP, ANGULAR_STEP))
+    depth = float(np.interp(o.t_phase, (0.0, REGRIP_S), (LOOSE_DEPTH, GRIP_DEPTH)))
+    return _cmd(_pinch(depth, zero=("spin",)), PRESS, s=s, palm_twist=upright_palm_twist(o))
+
+
+def held_steer(speed: float) -> Callable:
+    """Gripped, finger 2 pressing: the palm keeps the tool upright and moves at ``speed``
+    vertically (:func:`held_upright_twist`)."""
+    return lambda o, ph: _cmd(_pinch(GRIP_DEPTH), PRESS,
+                              palm_twist=held_upright_twist(o, speed))
 
 
 def retract_targets(az1: float, az3: float) -> dict[int, float]:
@@ -268,30 +327,6 @@ def antipodal_error(o: Observation) -> float | None:
     return _wrapped(a3 - a1 - np.pi)
 
 
-def centre_steer(depth: float) -> Callable:
-    """Fingers 1 and 3 slide around the handle in contact (a light pinch, ``depth``), in
-    opposite senses, half the :func:`antipodal_error` each, until they are opposite: the
-    pinch then squeezes through the tool's axis (the load leaves its contacts ~120 deg
-    apart, and a pinch like that pushes the tool sideways with about its pinching force)."""
-
-    def steer(o: Observation, ph: Phase) -> Command:
-        err = antipodal_error(o)
-        if err is None:
-            return ph.command
-        rate = float(np.clip(err / np.deg2rad(10.0), -1.0, 1.0)) * CENTRE_SPEED
-        fingers = {}
-        for k, sign in zip(PAIR, (1.0, -1.0), strict=True):
-            cy = float(o.extra.get(f"circ_y_{k}", 0.0))
-            cz = float(o.extra.get(f"circ_z_{k}", 0.0))
-            fingers[k] = FingerCommand("pinch", v_ref=_v(0.0, sign * rate * cy,
-                                                         sign * rate * cz),
-                                       force=depth, zero_weights=("roll",), settle=True)
-        fingers[PUSHER] = PRESS
-        return Command(fingers=fingers)
-
-    return steer
-
-
 def _wrapped(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
@@ -306,7 +341,7 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
     touch2 = lambda o: o.in_contact[PUSHER]  # noqa: E731
     upright = lambda o: (o.t_phase > 0.3  # noqa: E731
                          and abs(o.extra.get("tilt_about_pinch", 1.0)) < np.deg2rad(ALIGNED_DEG)
-                         and abs(o.extra.get("pinch_incline", 1.0)) < np.deg2rad(ALIGNED_DEG))
+                         and abs((tilt_across_pinch(o) or (1.0,))[0]) < np.deg2rad(ALIGNED_DEG))
     on_table = lambda o: tip_height(o) < TIP_CONTACT  # noqa: E731
     grip = _pinch(GRIP_DEPTH)
     phases: list[Phase] = [
@@ -329,36 +364,78 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
         Steered("align", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 4.0,
                 until=lambda o: touch2(o) and upright(o),
                 until_name=f"finger 2 in contact, within {ALIGNED_DEG} deg of vertical about "
-                "the pinch axis, which is level",
+                "the pinch axis and about the horizontal normal to it",
                 steer=align_steer),
-        Phase("regrip", _cmd(grip, PRESS), 0.3),
-        Phase("cap_touch", _cmd(grip, PRESS), 1.5, until=touch2,
-              until_name="finger 2 touches the cap"),
-        Phase("cap_press", _cmd(grip, PRESS), 0.3),
-        Phase("descend", _cmd(grip, PRESS, palm_twist=_palm_up(R_WP, -DESCEND_SPEED)),
-              (lift_h + 0.02) / DESCEND_SPEED, until=on_table, until_name="tip on the table"),
-        Phase("press", _cmd(grip, PRESS, palm_twist=_palm_up(R_WP, -0.005)), 0.3),
+        Steered("regrip", _cmd(grip, PRESS), REGRIP_S, steer=regrip_steer),
+        Steered("cap_touch", _cmd(grip, PRESS), 1.5, until=touch2,
+                until_name="finger 2 touches the cap", steer=held_steer(0.0)),
+        Steered("cap_press", _cmd(grip, PRESS), 0.3, steer=held_steer(0.0)),
+        Steered("descend", _cmd(grip, PRESS), (lift_h + 0.02) / DESCEND_SPEED, until=on_table,
+                until_name="tip on the table", steer=held_steer(-DESCEND_SPEED)),
+        Steered("press", _cmd(grip, PRESS), 0.3, steer=held_steer(-0.005)),
     ]
-    # The wield starts by making the pinch antipodal if the load left its contacts apart
-    # (the fingers slide around the handle in a light pinch), finger 2 pressing the cap.
-    centred = lambda o: (o.t_phase > 0.1 and abs(antipodal_error(o) or np.inf)  # noqa: E731
-                         < np.deg2rad(CENTRED_DEG))
-    phases += [
-        Steered("centre", _cmd(_pinch(CENTRE_DEPTH, settle=True), PRESS), 2.0, until=centred,
-                until_name=f"fingers 1 and 3 within {CENTRED_DEG} deg of opposite",
-                steer=centre_steer(CENTRE_DEPTH)),
-    ]
-    # Then a first regrasp to opposite places (a turn in a pinch ~140 deg apart tilts and
-    # lifts the tool, and turned it the wrong way on wuji).
-    phases += regrasp_phases("0", lambda: None)
+    # The wield starts with a regrasp to opposite places (a turn in a pinch ~140 deg apart
+    # tilts and lifts the tool, and turned it the wrong way on wuji). (Fingers 1 and 3
+    # sliding there in contact instead tilted the upright tool: wuji 0.4 -> 5.2 deg.)
+    wield = regrasp_phases("0", lambda: None)
     for i in range(1, CYCLES + 1):
-        phases += wield_cycle(str(i), last=i == CYCLES)
-    return Timeline(phases)
+        wield += wield_cycle(str(i), last=i == CYCLES, station=station)
+    return Timeline(phases + wield)
 
 
-def wield_cycle(tag: str, last: bool) -> list[Phase]:
-    """Turn (fingers 1 and 3 roll the tool about its z), then :func:`regrasp_phases` back
-    by the angle turned; the last cycle ends holding."""
+def station_in_palm(o: Observation, station: float) -> np.ndarray:
+    """The point of the tool's axis at the pinch station, in the palm frame (m)."""
+    X_WO, X_WP = o.object_pose, o.palm_pose
+    p_W = X_WO[:3, :3] @ np.array([0.0, 0.0, station]) + X_WO[:3, 3]
+    return X_WP[:3, :3].T @ (p_W - X_WP[:3, 3])
+
+
+def recentre_steer(anchor: Callable[[], np.ndarray | None], station: float) -> Callable:
+    """Fingers 1 and 3, held, go back to their marks (:data:`TO_MARK`) while the palm moves
+    so that the tool is where it was, relative to the palm, when the turn started
+    (``anchor()``, :func:`station_in_palm`; ``RECENTRE_GAIN`` times the offset, at most
+    ``RECENTRE_MAX``): back at their marks they then meet the tool as they met it then. Finger
+    2, pressing, keeps its place on the cap (:data:`FOLLOW`, the object twist reference being
+    the tool's, still in the world, relative to the moving palm). (Without it the tool,
+    moved 1-2 mm per turn, came out of reach of custom_a's finger 3, at its abduction limit:
+    its regrasps stopped 0.6-0.9 mm short from the fourth turn on.)"""
+
+    def steer(o: Observation, ph: Phase) -> Command:
+        a = anchor()
+        v = np.zeros(3)
+        if a is not None and o.palm_pose is not None:
+            v = RECENTRE_GAIN * (station_in_palm(o, station) - a)
+            n = float(np.linalg.norm(v))
+            if n > RECENTRE_MAX:
+                v *= RECENTRE_MAX / n
+        R_PO = o.palm_pose[:3, :3].T @ o.object_pose[:3, :3] if o.palm_pose is not None \
+            else np.eye(3)
+        return Command(fingers={**{k: TO_MARK for k in PAIR}, PUSHER: FOLLOW},
+                       object_twist=np.concatenate([np.zeros(3), R_PO.T @ -v]),
+                       palm_twist=np.concatenate([np.zeros(3), v]))
+
+    return steer
+
+
+def recentred(anchor: Callable[[], np.ndarray | None], station: float) -> Callable:
+    """The recentring retract's event: fingers 1 and 3 within ``MARK_TOL`` of their marks, the
+    tool within ``RECENTRED`` of its place relative to the palm or ``RECENTRE_S`` spent on
+    it (the palm moves at most ``RECENTRE_MAX * RECENTRE_S``: chasing a 9 mm offset, what a
+    turn that set the tool upright leaves, dragged custom_a's tool off finger 2)."""
+
+    def cond(o: Observation) -> bool:
+        a = anchor()
+        near = a is None or o.t_phase > RECENTRE_S or (o.palm_pose is not None and float(
+            np.linalg.norm(station_in_palm(o, station) - a)) < RECENTRED)
+        return near and all(o.extra.get(f"mark_error_{k}", np.inf) < MARK_TOL for k in PAIR)
+
+    return cond
+
+
+def wield_cycle(tag: str, last: bool, station: float) -> list[Phase]:
+    """Turn (fingers 1 and 3 roll the tool about its z, finger 2 pressing and going with the
+    cap, :data:`FOLLOW`), then :func:`regrasp_phases` back to the pinch's joints at the
+    turn's start; the last cycle ends holding."""
     turn = np.zeros(6)
     turn[2] = TURN_RATE
     memo: dict = {}
@@ -367,39 +444,72 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
         az = float(np.arctan2(o.object_pose[1, 0], o.object_pose[0, 0]))
         if o.t_phase <= 1e-9 or "turn" not in memo:
             memo["turn"] = az
-            memo["home"] = {k: o.extra[f"azimuth_{k}"] for k in PAIR
-                            if f"azimuth_{k}" in o.extra}
+            memo["anchor"] = station_in_palm(o, station)
         memo["turned"] = _wrapped(az - memo["turn"])
+        # A turn also ends when it stalls (a pinching finger at a joint limit, or slipping):
+        # less than STALL of the reference rate over the last STALL_S.
+        hist = memo.setdefault("hist", [])
+        if o.t_phase <= 1e-9:
+            hist.clear()
+        hist.append((o.t_phase, abs(memo["turned"])))
+        while len(hist) > 1 and hist[1][0] <= o.t_phase - STALL_S:
+            hist.pop(0)
+        stalled = (o.t_phase > 2 * STALL_S and hist[0][0] <= o.t_phase - STALL_S
+                   and hist[-1][1] - hist[0][1] < STALL * TURN_RATE * STALL_S)
         # The contacts roll around the handle as it turns, and not alike on every hand:
         # the turn also ends when they come too far from opposite (the pinch would squeeze
         # the tool out sideways; measured on wuji at ~70 deg apart).
         err = antipodal_error(o)
         apart = err is not None and o.t_phase > 0.1 and abs(err) > np.deg2rad(APART_DEG)
-        return abs(memo["turned"]) >= np.deg2rad(TURN_DEG) or apart
+        return abs(memo["turned"]) >= np.deg2rad(TURN_DEG) or apart or stalled
 
-    grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True)
+    grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True, mark=True)
     phases: list[Phase] = [
-        Steered(f"turn_{tag}", _cmd(grip, PRESS, object_twist=turn), 2.5, until=turned,
-                until_name=f"{TURN_DEG} deg about the long axis, or fingers 1 and 3 more "
-                f"than {APART_DEG} deg from opposite",
-                steer=lambda o, ph: _cmd(grip, PRESS, object_twist=turn_twist(o, TURN_RATE))),
+        Steered(f"turn_{tag}", _cmd(grip, FOLLOW, object_twist=turn), 2.5, until=turned,
+                until_name=f"{TURN_DEG} deg about the long axis, fingers 1 and 3 more "
+                f"than {APART_DEG} deg from opposite, or stalled",
+                steer=lambda o, ph: _cmd(grip, FOLLOW, object_twist=turn_twist(o, TURN_RATE))),
     ]
     if last:
         phases.append(Phase("hold", _cmd(_pinch(TURN_DEPTH), PRESS), 0.5))
         return phases
-    return phases + regrasp_phases(tag, lambda: memo.get("home") if len(memo.get("home", {}))
-                                   == len(PAIR) else None)
+    return phases + regrasp_phases(tag, None, anchor=lambda: memo.get("anchor"),
+                                   station=station)
 
 
-def regrasp_phases(tag: str, home: Callable[[], dict | None]) -> list[Phase]:
+# Fingers 1 and 3 going back, in joint space, to the pose they had when the turn started (the
+# pinch's ``mark``): the same posture each turn. Going back around the handle to their
+# azimuths instead left custom_a's finger 3 at its abduction limit in other postures, where
+# its next turns stalled (2.4 and 1.8 deg of 25).
+TO_MARK = FingerCommand("hold", to_mark=True)
+MARK_TOL = 0.02  # rad
+RECENTRE_GAIN = 5.0  # 1/s
+RECENTRE_MAX = 0.005  # m/s
+RECENTRED = 0.0003  # m
+RECENTRE_S = 0.8  # s
+
+
+def regrasp_phases(tag: str, home: Callable[[], dict | None] | None,
+                   anchor: Callable[[], np.ndarray | None] = lambda: None,
+                   station: float = 0.0) -> list[Phase]:
     """Fingers 1 and 3 ease the pinch and let go (finger 2 holds the tool down on its cap),
-    slide around the handle to :func:`retract_targets` of ``home()`` (their places when the
-    turn started), close and pinch again."""
+    go back (``home`` None: to their joints when the turn started, :data:`TO_MARK`; else
+    around the handle to :func:`retract_targets` of ``home()``), close and pinch again."""
     memo: dict = {}
     both_touch = lambda o: o.t_phase > 0.1 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
     both_clear = lambda o: all(o.distances[k] > 0.004 for k in PAIR)  # noqa: E731
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
-    steer = retract_to_steer(home, memo)
+    if home is None:
+        back = Steered(f"retract_{tag}", Command(fingers={**{k: TO_MARK for k in PAIR},
+                                                          PUSHER: FOLLOW}), 1.5,
+                       until=recentred(anchor, station),
+                       until_name=f"fingers 1 and 3 within {MARK_TOL} rad of their joints when "
+                       f"the turn started, the tool within {RECENTRED * 1e3:.1f} mm of its place "
+                       "then", steer=recentre_steer(anchor, station))
+    else:
+        back = Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
+                       until_name="fingers 1 and 3 back at their places around the tool, made "
+                       "opposite", steer=retract_to_steer(home, memo))
     def ease(o: Observation, ph: Phase) -> Command:
         a = min(1.0, o.t_phase / EASE_S)
         return _cmd(_pinch(TURN_DEPTH + a * (EASED_DEPTH - TURN_DEPTH), zero=("roll",),
@@ -411,9 +521,7 @@ def regrasp_phases(tag: str, home: Callable[[], dict | None]) -> list[Phase]:
         Phase(f"release_{tag}", Command(fingers={
             **{k: LET_GO for k in PAIR}, PUSHER: PRESS}), 0.6, until=both_clear,
               until_name="fingers 1 and 3 clear"),
-        Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
-                until_name="fingers 1 and 3 back at their places around the tool, made "
-                "opposite", steer=steer),
+        back,
         Phase(f"reach_{tag}", _cmd(_pinch(0.0, CLOSE_SPEED), PRESS), 0.8, until=both_near,
               until_name="fingers 1 and 3 near"),
         Phase(f"regrasp_{tag}", _cmd(_pinch(LOOSE_DEPTH), PRESS), 0.8, until=both_touch,
@@ -508,7 +616,7 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
     held = np.array([all(x.contact.get(k, False) for k in PAIR) for x in log])
     m["picked"] = bool(lifted.any() and (low[lifted][-10:] > 0.01).all() and held[lifted][-10:]
                        .all())
-    wield = np.isin(kind, ("press", "centre", "turn", "ease", "release", "retract", "reach",
+    wield = np.isin(kind, ("press", "turn", "ease", "release", "retract", "reach",
                            "regrasp", "tighten", "hold"))
     if wield.any():
         first = int(np.argmax(wield))
