@@ -251,7 +251,7 @@ def test_the_phase_summary_gives_each_phase_its_ends():
     assert phase_summary([]) == []
 
 
-# ---------------------------------------------------------------------- the recentring retract
+# ---------------------------------------------------------------------- after a turn
 def _palm_tool_obs(X_WP: np.ndarray, X_WO: np.ndarray, marks: float = 0.0) -> Observation:
     return Observation(t=0.0, t_phase=0.1, distances={1: 0.005, 2: 0.0, 3: 0.005},
                        in_contact={1: False, 2: True, 3: False}, object_height=0.0,
@@ -259,40 +259,25 @@ def _palm_tool_obs(X_WP: np.ndarray, X_WO: np.ndarray, marks: float = 0.0) -> Ob
                        object_pose=X_WO, palm_pose=X_WP)
 
 
-def test_the_recentring_palm_brings_the_tool_back_to_its_place_and_finger_2_stays_put():
-    """The tool 2 mm off where it was in the palm frame at the turn's start: the commanded
-    palm body twist, applied for a short time, shrinks that offset at RECENTRE_GAIN times it
-    (capped at RECENTRE_MAX), and the object twist reference handed to finger 2 is the still
-    tool's body twist relative to the moving palm (finite step); fingers 1 and 3 are held on
-    their way to their marks."""
-    from hom.experiments import screwdriver as S
-    from hom.spatial import exp_twist, inv_T, log_T
+@pytest.mark.parametrize("tilt_deg", [6.6, 0.5, 30.0])
+def test_the_palm_sets_the_gripped_tool_upright_about_its_tip(tilt_deg):
+    """The palm, the gripped tool with it, turned by the commanded body twist for a short
+    time: the tool's tilt falls at twice itself (capped at 40 deg/s) and its tip (the body
+    origin, on the table) does not move (finite step)."""
+    from hom.experiments.screwdriver import tilt, upright_about_tip_twist
+    from hom.spatial import exp_twist, inv_T
 
-    station = 0.11
     X_WP = np.eye(4)
-    X_WP[:3, :3] = rotation_from_rpy(np.array([0.4, -0.9, 2.2]))
-    X_WP[:3, 3] = [0.01, -0.02, 0.2]
+    X_WP[:3, :3] = rotation_from_rpy(np.array([0.3, -1.1, 2.0]))
+    X_WP[:3, 3] = [0.02, -0.01, 0.14]
     X_WO = np.eye(4)
-    X_WO[:3, :3] = exp_so3(np.array([0.03, -0.02, 1.1]))
+    X_WO[:3, :3] = exp_so3(np.array([np.cos(0.4), np.sin(0.4), 0.0]) * np.deg2rad(tilt_deg))
+    X_WO[:3, 3] = [0.01, 0.0, 0.0]
     o = _palm_tool_obs(X_WP, X_WO)
-    anchor = S.station_in_palm(o, station) + X_WP[:3, :3].T @ np.array([0.002, -0.001, 0.0])
-    cmd = S.recentre_steer(lambda: anchor, station)(o, None)
-    assert cmd.fingers[1].to_mark and cmd.fingers[3].to_mark
-    assert cmd.fingers[S.PUSHER] is S.FOLLOW
+    V = upright_about_tip_twist(o)
     h = 1e-5
-    X_WP_h = X_WP @ exp_twist(cmd.palm_twist * h)  # the palm's body twist
-    off0 = S.station_in_palm(o, station) - anchor
-    off1 = S.station_in_palm(_palm_tool_obs(X_WP_h, X_WO), station) - anchor
-    expected = min(S.RECENTRE_GAIN * np.linalg.norm(off0), S.RECENTRE_MAX)
-    assert (np.linalg.norm(off0) - np.linalg.norm(off1)) / h == pytest.approx(expected,
-                                                                             rel=1e-4)
-    T_PO0, T_PO1 = inv_T(X_WP) @ X_WO, inv_T(X_WP_h) @ X_WO
-    V = log_T(inv_T(T_PO0) @ T_PO1) / h  # the tool's body twist relative to the palm
-    np.testing.assert_allclose(V, cmd.object_twist, atol=1e-6)
-    # There: no motion, and the retract's event holds once the marks are reached too.
-    cmd = S.recentre_steer(lambda: S.station_in_palm(o, station), station)(o, None)
-    assert np.allclose(cmd.palm_twist, 0.0) and np.allclose(cmd.object_twist, 0.0)
-    done = S.recentred(lambda: S.station_in_palm(o, station), station)
-    assert done(o)
-    assert not done(_palm_tool_obs(X_WP, X_WO, marks=0.1))
-    assert not S.recentred(lambda: anchor, station)(o)
+    X_WP_h = X_WP @ exp_twist(V * h)
+    X_WO_h = X_WP_h @ inv_T(X_WP) @ X_WO  # gripped: the tool keeps its pose in the palm
+    rate = (tilt(_palm_tool_obs(X_WP_h, X_WO_h)) - tilt(o)) / h
+    assert rate == pytest.approx(-min(2.0 * np.deg2rad(tilt_deg), np.deg2rad(40.0)), rel=1e-3)
+    assert np.linalg.norm(X_WO_h[:3, 3] - X_WO[:3, 3]) / h < 1e-6

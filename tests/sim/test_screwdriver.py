@@ -60,9 +60,8 @@ def wuji_full(tmp_path_factory):
 
 @pytest.mark.slow
 def test_wuji_screwdriver_picked_and_lowered(wuji_full):
-    """What works today: the pick, the load upright (measured 0.27 deg: the palm turns the
-    tool upright across the pinch axis, then, gripped, about any axis), the descent to the
-    table, the files."""
+    """The pick, the load upright (measured 0.02 deg: the palm turns the tool upright across
+    the pinch axis, then, gripped, about any axis), the descent to the table, the files."""
     res, out = wuji_full
     m = res.metrics
     assert (out / "animation.html").is_file() and (out / "screwdriver-snapshots.png").is_file()
@@ -73,9 +72,8 @@ def test_wuji_screwdriver_picked_and_lowered(wuji_full):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 8: alignment, turns and retract-turn cycles do "
-                   "not yet meet the checks")
 def test_wuji_screwdriver_meets_the_issue_checks(wuji_full):
+    """Measured 0.02 deg, 0.98, 6 cycles, 150 deg."""
     res, _ = wuji_full
     m = res.metrics
     assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
@@ -92,7 +90,7 @@ def custom_a_full(tmp_path_factory):
 @pytest.mark.slow
 def test_custom_a_screwdriver_meets_the_issue_checks(custom_a_full):
     """custom_a picks, loads and wields the tool (issue 8's checks; measured 0.23 deg, 1.0,
-    6 cycles, 150 deg), finger 2 pressing the cap whenever fingers 1 and 3 have let go."""
+    5 cycles, 128 deg), finger 2 pressing the cap whenever fingers 1 and 3 have let go."""
     res, out = custom_a_full
     m = res.metrics
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m

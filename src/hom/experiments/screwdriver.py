@@ -22,9 +22,9 @@ The same weights and gains as the other experiments; every phase change is an ev
   (object body ``w_z`` reference, with corrections that keep it upright and on the table,
   :func:`turn_twist`) while finger 2, pressing, goes with the cap (:data:`FOLLOW`), until
   the turn reaches ``TURN_DEG`` (or stalls); they ease the pinch and let go, go back in
-  joint space to their pose when that turn started (:data:`TO_MARK`) while the palm puts
-  the tool back where it was relative to the hand then (:func:`recentre_steer`), close and
-  pinch again, and turn again: ``CYCLES`` turns.
+  joint space to their pose when that turn started (:data:`TO_MARK`), close and pinch
+  again, and turn again: ``CYCLES`` turns. Between a turn and the release the palm, the
+  tool still gripped, sets it upright about its tip (:func:`upright_about_tip_twist`).
 """
 
 from __future__ import annotations
@@ -226,6 +226,19 @@ def held_upright_twist(o: Observation, speed: float = 0.0) -> np.ndarray:
     return np.concatenate([R.T @ w, R.T @ np.array([0.0, 0.0, speed])])
 
 
+def upright_about_tip_twist(o: Observation) -> np.ndarray:
+    """The palm body twist that sets the gripped, standing tool upright about its tip (the
+    blade's end, the body origin, on the table): the rotation of :func:`held_upright_twist`
+    about an axis through the tip, so the palm also moves (``w x (p_palm - p_tip)``)."""
+    if o.palm_pose is None:
+        return np.zeros(6)
+    V = held_upright_twist(o)
+    R, p = o.palm_pose[:3, :3], o.palm_pose[:3, 3]
+    w_W = R @ V[:3]
+    v_W = cross3(w_W, p - o.object_pose[:3, 3])
+    return np.concatenate([V[:3], R.T @ v_W])
+
+
 def regrip_steer(o: Observation, ph: Phase) -> Command:
     """The pinch tightens from ``LOOSE_DEPTH`` to ``GRIP_DEPTH`` over ``REGRIP_S`` while
     finger 2 and the palm keep the tool upright as in :func:`align_steer` (an abrupt squeeze
@@ -379,60 +392,11 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
     # sliding there in contact instead tilted the upright tool: wuji 0.4 -> 5.2 deg.)
     wield = regrasp_phases("0", lambda: None)
     for i in range(1, CYCLES + 1):
-        wield += wield_cycle(str(i), last=i == CYCLES, station=station)
+        wield += wield_cycle(str(i), last=i == CYCLES)
     return Timeline(phases + wield)
 
 
-def station_in_palm(o: Observation, station: float) -> np.ndarray:
-    """The point of the tool's axis at the pinch station, in the palm frame (m)."""
-    X_WO, X_WP = o.object_pose, o.palm_pose
-    p_W = X_WO[:3, :3] @ np.array([0.0, 0.0, station]) + X_WO[:3, 3]
-    return X_WP[:3, :3].T @ (p_W - X_WP[:3, 3])
-
-
-def recentre_steer(anchor: Callable[[], np.ndarray | None], station: float) -> Callable:
-    """Fingers 1 and 3, held, go back to their marks (:data:`TO_MARK`) while the palm moves
-    so that the tool is where it was, relative to the palm, when the turn started
-    (``anchor()``, :func:`station_in_palm`; ``RECENTRE_GAIN`` times the offset, at most
-    ``RECENTRE_MAX``): back at their marks they then meet the tool as they met it then. Finger
-    2, pressing, keeps its place on the cap (:data:`FOLLOW`, the object twist reference being
-    the tool's, still in the world, relative to the moving palm). (Without it the tool,
-    moved 1-2 mm per turn, came out of reach of custom_a's finger 3, at its abduction limit:
-    its regrasps stopped 0.6-0.9 mm short from the fourth turn on.)"""
-
-    def steer(o: Observation, ph: Phase) -> Command:
-        a = anchor()
-        v = np.zeros(3)
-        if a is not None and o.palm_pose is not None:
-            v = RECENTRE_GAIN * (station_in_palm(o, station) - a)
-            n = float(np.linalg.norm(v))
-            if n > RECENTRE_MAX:
-                v *= RECENTRE_MAX / n
-        R_PO = o.palm_pose[:3, :3].T @ o.object_pose[:3, :3] if o.palm_pose is not None \
-            else np.eye(3)
-        return Command(fingers={**{k: TO_MARK for k in PAIR}, PUSHER: FOLLOW},
-                       object_twist=np.concatenate([np.zeros(3), R_PO.T @ -v]),
-                       palm_twist=np.concatenate([np.zeros(3), v]))
-
-    return steer
-
-
-def recentred(anchor: Callable[[], np.ndarray | None], station: float) -> Callable:
-    """The recentring retract's event: fingers 1 and 3 within ``MARK_TOL`` of their marks, the
-    tool within ``RECENTRED`` of its place relative to the palm or ``RECENTRE_S`` spent on
-    it (the palm moves at most ``RECENTRE_MAX * RECENTRE_S``: chasing a 9 mm offset, what a
-    turn that set the tool upright leaves, dragged custom_a's tool off finger 2)."""
-
-    def cond(o: Observation) -> bool:
-        a = anchor()
-        near = a is None or o.t_phase > RECENTRE_S or (o.palm_pose is not None and float(
-            np.linalg.norm(station_in_palm(o, station) - a)) < RECENTRED)
-        return near and all(o.extra.get(f"mark_error_{k}", np.inf) < MARK_TOL for k in PAIR)
-
-    return cond
-
-
-def wield_cycle(tag: str, last: bool, station: float) -> list[Phase]:
+def wield_cycle(tag: str, last: bool) -> list[Phase]:
     """Turn (fingers 1 and 3 roll the tool about its z, finger 2 pressing and going with the
     cap, :data:`FOLLOW`), then :func:`regrasp_phases` back to the pinch's joints at the
     turn's start; the last cycle ends holding."""
@@ -444,7 +408,6 @@ def wield_cycle(tag: str, last: bool, station: float) -> list[Phase]:
         az = float(np.arctan2(o.object_pose[1, 0], o.object_pose[0, 0]))
         if o.t_phase <= 1e-9 or "turn" not in memo:
             memo["turn"] = az
-            memo["anchor"] = station_in_palm(o, station)
         memo["turned"] = _wrapped(az - memo["turn"])
         # A turn also ends when it stalls (a pinching finger at a joint limit, or slipping):
         # less than STALL of the reference rate over the last STALL_S.
@@ -473,8 +436,14 @@ def wield_cycle(tag: str, last: bool, station: float) -> list[Phase]:
     if last:
         phases.append(Phase("hold", _cmd(_pinch(TURN_DEPTH), PRESS), 0.5))
         return phases
-    return phases + regrasp_phases(tag, None, anchor=lambda: memo.get("anchor"),
-                                   station=station)
+    # Still gripped, the palm sets the tool upright about its tip: a turn left wuji's tool at
+    # 6.6-6.9 deg, and finger 2 alone on its cap let it fall when fingers 1 and 3 let go.
+    phases.append(Steered(
+        f"upright_{tag}", _cmd(_pinch(TURN_DEPTH), PRESS), 1.0,
+        until=lambda o: tilt(o) < np.deg2rad(UPRIGHT_DEG),
+        until_name=f"within {UPRIGHT_DEG} deg of vertical",
+        steer=lambda o, ph: _cmd(_pinch(TURN_DEPTH), PRESS, palm_twist=upright_about_tip_twist(o))))
+    return phases + regrasp_phases(tag, None)
 
 
 # Fingers 1 and 3 going back, in joint space, to the pose they had when the turn started (the
@@ -483,15 +452,14 @@ def wield_cycle(tag: str, last: bool, station: float) -> list[Phase]:
 # its next turns stalled (2.4 and 1.8 deg of 25).
 TO_MARK = FingerCommand("hold", to_mark=True)
 MARK_TOL = 0.02  # rad
-RECENTRE_GAIN = 5.0  # 1/s
-RECENTRE_MAX = 0.005  # m/s
-RECENTRED = 0.0003  # m
-RECENTRE_S = 0.8  # s
+UPRIGHT_DEG = 1.0
+# s, the retract lasts at least this long, finger 2 on the cap as in the turns (FOLLOW): the
+# released tool settles on finger 2 and the table before fingers 1 and 3 close again. (With
+# finger 2 as a pusher and no wait wuji's tool fell in its third release: 2 cycles, 49.9 deg.)
+RETRACT_MIN_S = 0.8
 
 
-def regrasp_phases(tag: str, home: Callable[[], dict | None] | None,
-                   anchor: Callable[[], np.ndarray | None] = lambda: None,
-                   station: float = 0.0) -> list[Phase]:
+def regrasp_phases(tag: str, home: Callable[[], dict | None] | None) -> list[Phase]:
     """Fingers 1 and 3 ease the pinch and let go (finger 2 holds the tool down on its cap),
     go back (``home`` None: to their joints when the turn started, :data:`TO_MARK`; else
     around the handle to :func:`retract_targets` of ``home()``), close and pinch again."""
@@ -500,12 +468,12 @@ def regrasp_phases(tag: str, home: Callable[[], dict | None] | None,
     both_clear = lambda o: all(o.distances[k] > 0.004 for k in PAIR)  # noqa: E731
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
     if home is None:
-        back = Steered(f"retract_{tag}", Command(fingers={**{k: TO_MARK for k in PAIR},
-                                                          PUSHER: FOLLOW}), 1.5,
-                       until=recentred(anchor, station),
-                       until_name=f"fingers 1 and 3 within {MARK_TOL} rad of their joints when "
-                       f"the turn started, the tool within {RECENTRED * 1e3:.1f} mm of its place "
-                       "then", steer=recentre_steer(anchor, station))
+        back = Phase(f"retract_{tag}", Command(fingers={**{k: TO_MARK for k in PAIR},
+                                                        PUSHER: FOLLOW}), 1.5,
+                     until=lambda o: o.t_phase > RETRACT_MIN_S and all(
+                         o.extra.get(f"mark_error_{k}", np.inf) < MARK_TOL for k in PAIR),
+                     until_name=f"fingers 1 and 3 within {MARK_TOL} rad of their joints when "
+                     f"the turn started, after {RETRACT_MIN_S} s")
     else:
         back = Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
                        until_name="fingers 1 and 3 back at their places around the tool, made "
@@ -616,7 +584,7 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
     held = np.array([all(x.contact.get(k, False) for k in PAIR) for x in log])
     m["picked"] = bool(lifted.any() and (low[lifted][-10:] > 0.01).all() and held[lifted][-10:]
                        .all())
-    wield = np.isin(kind, ("press", "turn", "ease", "release", "retract", "reach",
+    wield = np.isin(kind, ("press", "turn", "upright", "ease", "release", "retract", "reach",
                            "regrasp", "tighten", "hold"))
     if wield.any():
         first = int(np.argmax(wield))
