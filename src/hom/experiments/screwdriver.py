@@ -173,10 +173,15 @@ def align_steer(o: Observation, ph: Phase) -> Command:
     tool upright about the horizontal normal to the pinch axis (:func:`upright_palm_twist`),
     the tilt no ``s`` reaches. (Levelling the pinch axis instead left wuji's tool 13 deg off
     vertical: its pinch is not perpendicular to the tool.)"""
-    a = float(o.extra.get("tilt_about_pinch", 0.0))
-    s = float(np.clip(-4.0 * a, -ANGULAR_STEP, ANGULAR_STEP))
-    return _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS, s=s,
+    return _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS, s=align_s(o),
                 palm_twist=upright_palm_twist(o))
+
+
+def align_s(o: Observation) -> float:
+    """The pusher's ``s`` that turns the tool toward vertical about the pinch axis: four
+    times its signed tilt about M's x, capped at the paper's 40 deg/s step."""
+    a = float(o.extra.get("tilt_about_pinch", 0.0))
+    return float(np.clip(-4.0 * a, -ANGULAR_STEP, ANGULAR_STEP))
 
 
 def tilt_across_pinch(o: Observation) -> tuple[float, np.ndarray] | None:
@@ -243,10 +248,9 @@ def regrip_steer(o: Observation, ph: Phase) -> Command:
     """The pinch tightens from ``LOOSE_DEPTH`` to ``GRIP_DEPTH`` over ``REGRIP_S`` while
     finger 2 and the palm keep the tool upright as in :func:`align_steer` (an abrupt squeeze
     tipped wuji's upright tool 3.5 deg)."""
-    a = float(o.extra.get("tilt_about_pinch", 0.0))
-    s = float(np.clip(-4.0 * a, -ANGULAR_STEP, ANGULAR_STEP))
     depth = float(np.interp(o.t_phase, (0.0, REGRIP_S), (LOOSE_DEPTH, GRIP_DEPTH)))
-    return _cmd(_pinch(depth, zero=("spin",)), PRESS, s=s, palm_twist=upright_palm_twist(o))
+    return _cmd(_pinch(depth, zero=("spin",)), PRESS, s=align_s(o),
+                palm_twist=upright_palm_twist(o))
 
 
 def held_steer(speed: float) -> Callable:
@@ -390,7 +394,7 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
     # The wield starts with a regrasp to opposite places (a turn in a pinch ~140 deg apart
     # tilts and lifts the tool, and turned it the wrong way on wuji). (Fingers 1 and 3
     # sliding there in contact instead tilted the upright tool: wuji 0.4 -> 5.2 deg.)
-    wield = regrasp_phases("0", lambda: None)
+    wield = regrasp_phases("0", to_mark=False)
     for i in range(1, CYCLES + 1):
         wield += wield_cycle(str(i), last=i == CYCLES)
     return Timeline(phases + wield)
@@ -433,17 +437,18 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
                 f"than {APART_DEG} deg from opposite, or stalled",
                 steer=lambda o, ph: _cmd(grip, FOLLOW, object_twist=turn_twist(o, TURN_RATE))),
     ]
+    held = _pinch(TURN_DEPTH)
     if last:
-        phases.append(Phase("hold", _cmd(_pinch(TURN_DEPTH), PRESS), 0.5))
+        phases.append(Phase("hold", _cmd(held, PRESS), 0.5))
         return phases
     # Still gripped, the palm sets the tool upright about its tip: a turn left wuji's tool at
     # 6.6-6.9 deg, and finger 2 alone on its cap let it fall when fingers 1 and 3 let go.
     phases.append(Steered(
-        f"upright_{tag}", _cmd(_pinch(TURN_DEPTH), PRESS), 1.0,
+        f"upright_{tag}", _cmd(held, PRESS), 1.0,
         until=lambda o: tilt(o) < np.deg2rad(UPRIGHT_DEG),
         until_name=f"within {UPRIGHT_DEG} deg of vertical",
-        steer=lambda o, ph: _cmd(_pinch(TURN_DEPTH), PRESS, palm_twist=upright_about_tip_twist(o))))
-    return phases + regrasp_phases(tag, None)
+        steer=lambda o, ph: _cmd(held, PRESS, palm_twist=upright_about_tip_twist(o))))
+    return phases + regrasp_phases(tag, to_mark=True)
 
 
 # Fingers 1 and 3 going back, in joint space, to the pose they had when the turn started (the
@@ -459,15 +464,16 @@ UPRIGHT_DEG = 1.0
 RETRACT_MIN_S = 0.8
 
 
-def regrasp_phases(tag: str, home: Callable[[], dict | None] | None) -> list[Phase]:
+def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
     """Fingers 1 and 3 ease the pinch and let go (finger 2 holds the tool down on its cap),
-    go back (``home`` None: to their joints when the turn started, :data:`TO_MARK`; else
-    around the handle to :func:`retract_targets` of ``home()``), close and pinch again."""
+    go back (``to_mark``: to their joints when the turn started, :data:`TO_MARK`; else
+    around the handle to opposite places, :func:`retract_targets` of where they let go),
+    close and pinch again."""
     memo: dict = {}
     both_touch = lambda o: o.t_phase > 0.1 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
     both_clear = lambda o: all(o.distances[k] > 0.004 for k in PAIR)  # noqa: E731
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
-    if home is None:
+    if to_mark:
         back = Phase(f"retract_{tag}", Command(fingers={**{k: TO_MARK for k in PAIR},
                                                         PUSHER: FOLLOW}), 1.5,
                      until=lambda o: o.t_phase > RETRACT_MIN_S and all(
@@ -477,7 +483,7 @@ def regrasp_phases(tag: str, home: Callable[[], dict | None] | None) -> list[Pha
     else:
         back = Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
                        until_name="fingers 1 and 3 back at their places around the tool, made "
-                       "opposite", steer=retract_to_steer(home, memo))
+                       "opposite", steer=retract_to_steer(lambda: None, memo))
     def ease(o: Observation, ph: Phase) -> Command:
         a = min(1.0, o.t_phase / EASE_S)
         return _cmd(_pinch(TURN_DEPTH + a * (EASED_DEPTH - TURN_DEPTH), zero=("roll",),
