@@ -103,3 +103,46 @@ def test_filter_state_layout_round_trips():
     np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-12)
     assert st[13] == 40.0
     assert s.closest_point(st[:3]).distance < 1e-12
+
+
+def _contact_frame_numpy(est: ContactEstimator, k, cop, nrm, X1, X0):
+    """The controller's former arithmetic: closest points, then the normal in numpy."""
+    p1, p0 = est.closest_points(k, cop, X1, X0)
+    d1 = p1 - cop
+    n1 = d1 / np.linalg.norm(d1) if np.linalg.norm(d1) > 1e-5 else -nrm
+    if n1 @ -nrm < 0.0:
+        n1 = -nrm
+    return p1, p0, n1
+
+
+@pytest.mark.parametrize("finger,obj", [("capsule", "icosphere"), ("icosphere", "bumpy")])
+def test_contact_frame_is_the_closest_points_and_normal(finger, obj):
+    """One compiled call equals closest points + the normal in numpy to the bit (fast path)
+    and to rounding (the reference path), including the zero-penetration and the
+    against-the-surface-normal cases."""
+    sf, so = SURFACES[finger](), SURFACES[obj]()
+    est = {fast: ContactEstimator.from_surfaces({1: sf}, so, fast=fast) for fast in (True, False)}
+    rng = np.random.default_rng(3)
+    cases = {"offset": 0, "on the finger": 0, "against": 0}
+    for i in range(300):
+        X1, X0 = _pose(rng), _pose(rng)
+        cop = rng.normal(size=3) * 0.02
+        nrm = rng.normal(size=3)
+        nrm /= np.linalg.norm(nrm)
+        if i % 10 == 0:  # the CoP on the finger's surface: its point, the surface normal
+            cop = est[True].closest_points(1, cop, X1, X0)[0]
+        ref = _contact_frame_numpy(est[True], 1, cop, nrm, X1, X0)
+        got = est[True].contact_frame(1, cop, nrm, X1, X0)
+        for x, y in zip(got, ref, strict=True):
+            np.testing.assert_array_equal(x, y)
+        slow = est[False].contact_frame(1, cop, nrm, X1, X0)
+        for x, y in zip(slow, got, strict=True):
+            np.testing.assert_allclose(x, y, atol=1e-9)
+        d = np.linalg.norm(got[0] - cop)
+        if d <= ek.MIN_NORMAL_OFFSET:
+            cases["on the finger"] += 1
+        elif np.array_equal(got[2], -nrm):
+            cases["against"] += 1
+        else:
+            cases["offset"] += 1
+    assert all(cases.values()), cases

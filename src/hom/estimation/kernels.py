@@ -4,6 +4,8 @@ The same arithmetic as the Python reference path, moved into one call each:
 
 * :func:`closest_world`: the point of a body's :class:`~hom.estimation.surface.Surface`
   closest to a world point (``ContactEstimator.closest_points``), the body at pose ``X_WB``;
+* :func:`contact_frame`: both of those for the centre of pressure, and the normal from it
+  to the finger's point (``ContactEstimator.contact_frame``, Methods B);
 * :func:`estimator_step`: one period of a finger's two complementary filters
   (``ContactEstimator.step``: the curvature tensors at both action points, the roll-slide
   reference geodesic velocities in damped least squares, then eqs. 4-6 on each body with
@@ -32,8 +34,12 @@ import numpy as np
 
 from hom.jit import njit
 
-__all__ = ["build_bvh", "closest_world", "estimator_step", "filter_reset", "surface_arrays",
-           "STATE_SIZE"]
+__all__ = ["build_bvh", "closest_world", "contact_frame", "estimator_step", "filter_reset",
+           "surface_arrays", "STATE_SIZE", "MIN_NORMAL_OFFSET"]
+
+#: m: below this distance from the centre of pressure to the finger's closest point (about
+#: zero penetration) the GCF normal is the contact surface's (``ContactEstimator``).
+MIN_NORMAL_OFFSET = 1e-5
 
 STATE_SIZE = 14
 _LEAF = 4
@@ -248,6 +254,31 @@ def closest_world(p_W, X_WB, rows, curv, lo, hi, child, start, count, order, out
     qx, qy, qz, _, _, _, _ = _snap(px, py, pz, rows, lo, hi, child, start, count, order)
     for i in range(3):
         out[i] = X_WB[i, 0] * qx + X_WB[i, 1] * qy + X_WB[i, 2] * qz + X_WB[i, 3]
+
+
+@njit(cache=True)
+def contact_frame(cop_W, nrm_W, X_WB1, X_WB0, rows1, curv1, lo1, hi1, child1, start1, count1,
+                  order1, rows0, curv0, lo0, hi0, child0, start0, count0, order0, out):
+    """The GCF origins and normal in contact (Methods B) into ``out`` (3x3, rows ``p1``,
+    ``p0``, ``n1``): the finger's (surface arrays ``*1``, pose ``X_WB1``) and the object's
+    (``*0``, ``X_WB0``) surface points closest to the centre of pressure ``cop_W``; ``n1``
+    from ``cop_W`` toward ``p1``, or ``-nrm_W`` (``nrm_W``: the contact surface's normal, out
+    of the object) at (near) zero penetration and wherever ``n1`` would point against it.
+
+    ``ContactEstimator.contact_frame``'s reference arithmetic, to the bit (numpy's dot of
+    3-vectors and its norm are sequential sums of products, as here)."""
+    closest_world(cop_W, X_WB1, rows1, curv1, lo1, hi1, child1, start1, count1, order1, out[0])
+    closest_world(cop_W, X_WB0, rows0, curv0, lo0, hi0, child0, start0, count0, order0, out[1])
+    d0, d1, d2 = out[0, 0] - cop_W[0], out[0, 1] - cop_W[1], out[0, 2] - cop_W[2]
+    nd = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    m0, m1, m2 = -nrm_W[0], -nrm_W[1], -nrm_W[2]
+    if nd > MIN_NORMAL_OFFSET:
+        n0, n1, n2 = d0 / nd, d1 / nd, d2 / nd
+        if n0 * m0 + n1 * m1 + n2 * m2 < 0.0:
+            n0, n1, n2 = m0, m1, m2
+    else:
+        n0, n1, n2 = m0, m1, m2
+    out[2, 0], out[2, 1], out[2, 2] = n0, n1, n2
 
 
 # ------------------------------------------------------------------ curvature

@@ -126,6 +126,7 @@ class _Plan:
     free: tuple[int, ...]  # free fingers (the tool-axis observations)
     guided: tuple[int, ...]  # free and pusher fingers (the pinch observations)
     palm_moves: bool  # a nonzero palm twist
+    v_sep_shared: float | None  # the pinch's common v_sep,ref (None without a pinch)
 
 
 @dataclass(slots=True)
@@ -368,12 +369,7 @@ class HomController(LeafSystem):
         cop = patch.cop_W
         if self.surfaces is None:
             return cop, cop, -patch.normal_W
-        p1, p0 = self.surfaces.closest_points(f.number, cop, X_WB1, X_WO)
-        d1 = p1 - cop
-        n1 = d1 / np.linalg.norm(d1) if np.linalg.norm(d1) > 1e-5 else -patch.normal_W
-        if n1 @ -patch.normal_W < 0.0:  # numerical edge: keep the finger's normal inward
-            n1 = -patch.normal_W
-        return p1, p0, n1
+        return self.surfaces.contact_frame(f.number, cop, patch.normal_W, X_WB1, X_WO)
 
     def _chain_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
         """All fingers' ``(X_WB1, J^b_PB1)`` from their chains, computed once per update."""
@@ -504,7 +500,8 @@ class HomController(LeafSystem):
             tripod=tuple(fingers_in(cmd, "tripod")),
             free=tuple(k for k, fc in cmd.fingers.items() if fc.mode == "free"),
             guided=tuple(k for k, fc in cmd.fingers.items() if fc.mode in ("free", "pusher")),
-            palm_moves=bool(np.any(cmd.palm_twist)))
+            palm_moves=bool(np.any(cmd.palm_twist)),
+            v_sep_shared=shared_separation(cmd, "pinch"))
         self._plan_cache = plan
         return plan
 
@@ -583,7 +580,7 @@ class HomController(LeafSystem):
             out["pinch_axis_x"], out["pinch_axis_y"], out["pinch_axis_z"] = x.tolist()
         else:
             pair = plan.pinch
-            if len(pair) < 2:
+            if len(pair) < 2 or not plan.guided:  # (the axis serves the guided fingers alone)
                 return out
             try:
                 x, o = pinch_axis_W(witness[pair[0]].p_W0, witness[pair[1]].p_W0)
@@ -713,7 +710,7 @@ class HomController(LeafSystem):
                 surfaces, {f.number: set(f.geom_ids) for f, _, _ in active}, self.obj_id)
             rec.n_polygons = sum(p.n_faces for p in patches.values())
         rec.gcf_s = rec.patch_s = time.perf_counter() - tg
-        v_sep_shared = shared_separation(cmd, "pinch") if plan.pinch else None
+        v_sep_shared = plan.v_sep_shared
         t_solve = 0.0
         imp: dict[int, tuple[float, np.ndarray]] = {}  # finger -> (force, J_C1^T n)
         est = self.surfaces

@@ -7,9 +7,12 @@ witness pair of the body is the pair of the geometry closest to the object (Meth
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+_maximum, _add_reduce = np.maximum, np.add.reduce
 
 
 @dataclass
@@ -72,31 +75,38 @@ def centre_of_pressure(surface, finger_side_is_M: bool) -> ContactPatch:
     Drake exposes faces, their areas and the pressure field, not the centre of pressure. For a
     linear field on a face the face's mean pressure is its value at the centroid, so
     ``CoP = Σ A_f p(c_f) c_f / Σ A_f p(c_f)``.
+
+    The same arithmetic as :func:`centre_of_pressure_reference`, to the bit: pydrake 1.51 has
+    no bulk accessors for a polygon surface (nor for its field), so the three binding calls a
+    face (centroid, area, pressure at the centroid) are gathered with ``map`` (no Python
+    frame a face) straight into arrays, and the few array operations are ufunc and method
+    calls without numpy's Python wrappers (``np.linalg.norm(x)`` is ``sqrt(x.dot(x))``).
     """
     if surface.is_triangle():
         mesh, field = surface.tri_mesh_W(), surface.tri_e_MN()
     else:
         mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
     n = mesh.num_elements()
-    # Three binding calls per face (Drake has no bulk accessors), gathered in lists. The
-    # surface's own face centroid and area are its mesh's, ~20 % cheaper to call.
-    centroid, face_area, evaluate = surface.centroid, surface.area, field.EvaluateCartesian
-    cs = [centroid(f) for f in range(n)]
-    A = np.array([face_area(f) for f in range(n)])
-    P = np.array([evaluate(f, c) for f, c in enumerate(cs)])
-    C = np.array(cs).reshape(n, 3)
-    W = A * np.maximum(P, 0.0)
-    best = int(np.argmax(W)) if n else 0  # the first face of the largest weight
-    wsum, area = float(W.sum()), float(A.sum())
-    cop = (W @ C) / wsum if wsum > 0 else np.asarray(mesh.centroid(), float)
+    if n == 0:
+        return centre_of_pressure_reference(surface, finger_side_is_M)
+    faces = range(n)
+    # The surface's own face centroid and area are its mesh's, ~20 % cheaper to call.
+    cs = list(map(surface.centroid, faces))
+    A = np.fromiter(map(surface.area, faces), float, n)
+    P = np.fromiter(map(field.EvaluateCartesian, faces, cs), float, n)
+    W = A * _maximum(P, 0.0)
+    best = int(W.argmax())  # the first face of the largest weight
+    wsum, area = float(_add_reduce(W)), float(_add_reduce(A))
+    cop = (W @ np.concatenate(cs).reshape(n, 3)) / wsum if wsum > 0 \
+        else np.asarray(mesh.centroid(), float)
     # Drake's face normals point out of N into M; orient them out of the object. The normal
     # of the face carrying the most pressure stands for the patch (faces of one patch are
     # nearly coplanar; this saves a binding call per face).
     nrm = np.asarray(mesh.face_normal(best), float)
-    nrm = nrm / (np.linalg.norm(nrm) or 1.0)
+    nrm = nrm / (math.sqrt(nrm.dot(nrm)) or 1.0)
     if not finger_side_is_M:
         nrm = -nrm
-    return ContactPatch(cop, nrm, float(area), int(n), float(wsum))
+    return ContactPatch(cop, nrm, area, n, wsum)
 
 
 def centre_of_pressure_reference(surface, finger_side_is_M: bool) -> ContactPatch:
@@ -155,6 +165,13 @@ def finger_contact_patches(surfaces, finger_ids: dict[int, set], object_ids) -> 
         merged.setdefault(k, []).append(patch)
     out = {}
     for k, patches in merged.items():
+        if len(patches) == 1:  # the general merge below on one patch, to the bit
+            p = patches[0]
+            w = max(p.force_index, 1e-12)
+            nrm = w * p.normal_W
+            out[k] = ContactPatch((w * p.cop_W) / w, nrm / (math.sqrt(nrm.dot(nrm)) or 1.0),
+                                  p.area, p.n_faces, w)
+            continue
         w = np.array([max(p.force_index, 1e-12) for p in patches])
         cop = sum(wi * p.cop_W for wi, p in zip(w, patches, strict=True)) / w.sum()
         nrm = sum(wi * p.normal_W for wi, p in zip(w, patches, strict=True))

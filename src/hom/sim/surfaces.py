@@ -104,6 +104,30 @@ class ContactEstimator:
         p0 = _closest_world(self.object_surface, p_W, X_WB0)
         return p1, p0
 
+    def contact_frame(self, k: int, cop_W: np.ndarray, nrm_W: np.ndarray, X_WB1: np.ndarray,
+                      X_WB0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The GCF origins and normal in contact (Methods B): ``(p1, p0, n1)``, world frame.
+
+        The points of finger ``k``'s surface and of the object's closest to the centre of
+        pressure ``cop_W``; the normal points from the CoP to the finger's point, or is the
+        contact surface's (``-nrm_W``, ``nrm_W`` out of the object) at (near) zero
+        penetration or where the CoP's offset points against it. The fast path is one
+        compiled call (:func:`hom.estimation.kernels.contact_frame`), to the bit the same.
+        """
+        if self.fast:
+            out = np.empty((3, 3))
+            ek.contact_frame(np.asarray(cop_W, float), np.asarray(nrm_W, float), _c(X_WB1),
+                             _c(X_WB0), *self._finger_arrays[k], *self._object_arrays, out)
+            return out[0], out[1], out[2]
+        p1, p0 = self.closest_points(k, cop_W, X_WB1, X_WB0)
+        n_s = -np.asarray(nrm_W, float)
+        d1 = p1 - cop_W
+        nd = float(np.linalg.norm(d1))
+        n1 = d1 / nd if nd > ek.MIN_NORMAL_OFFSET else n_s
+        if n1 @ n_s < 0.0:  # numerical edge: keep the finger's normal inward
+            n1 = n_s
+        return p1, p0, n1
+
     # -------------------------------------------------------------- action points
     def start(self, k: int, p_L1_W, p_L0_W, X_WB1, X_WB0, y_hint_W) -> None:
         """Start finger ``k``'s filters at the measured GCF origins (contact made)."""
