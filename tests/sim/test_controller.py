@@ -58,6 +58,8 @@ def test_witness_pairs_and_clearance_match_the_queries(run):
         clear = min_distance(query, f.all_ids, c.obj_id)
         assert c._clearance(query, f.number, d) == clear  # reusing the witness distances
         assert c._clearance(query, f.number, {}) == clear
+    # custom_a's fingertips and the cylinder: one pair each, the single-pair path
+    assert all(f.single_pair is not None for f in c.fingers)
 
 
 def test_point_jacobian_from_the_chain_is_drakes(run):
@@ -76,6 +78,39 @@ def test_point_jacobian_from_the_chain_is_drakes(run):
             np.testing.assert_allclose(c._jac_point(f, p_W), ref, atol=1e-12)
         checked += bool(c._chains.exact[f.number - 1])
     assert checked  # the chain path was the one tested
+
+
+def test_impedance_terms_are_the_numpy_formulas(run):
+    """The impedance's compiled terms equal the numpy formulas to the bit: ``g = J_C1ᵀ n``
+    (:meth:`_normal_direction`), the released tracking error and the torques
+    (:meth:`_release_normal`, :meth:`_impedance`), for pinch (released) and other fingers."""
+    c, _, _, x = _frozen(run)
+    rng = np.random.default_rng(5)
+    theta = x[c.hand_q].copy()
+    for trial in range(5):
+        theta_ref = theta + rng.normal(size=theta.shape) * 0.01
+        imp, forces, release = {}, {}, {}
+        for f in c.fingers:
+            X = c._body_pose(f)
+            p_W = X[:3, 3] + rng.normal(size=3) * 0.01
+            n_W = rng.normal(size=3)
+            n_W /= np.linalg.norm(n_W)
+            g = c._normal_direction(f, p_W, n_W)
+            np.testing.assert_array_equal(g, c._jac_point(f, p_W).T @ n_W)
+            if trial == 4 and f.number == 1:
+                g = np.zeros_like(g)  # a finger without a normal direction: nothing released
+            imp[f.number] = (0.0, g)
+            forces[f.number] = float(rng.uniform(0.5, 3.0))
+            release[f.number] = bool(f.number % 2)
+        ref_theta_ref = theta_ref.copy()
+        c._release_normal({k: v for k, v in imp.items() if release[k]}, theta, ref_theta_ref)
+        ref_tau = c._impedance(imp, forces)
+        tau = np.zeros(len(c.hand_q))
+        for k, (_, g) in imp.items():
+            controller_kernels.impedance_terms(g, c.fingers[k - 1].hand_pos, forces[k],
+                                               release[k], theta, theta_ref, tau)
+        np.testing.assert_array_equal(theta_ref, ref_theta_ref)
+        np.testing.assert_array_equal(tau, ref_tau)
 
 
 @pytest.mark.parametrize("bias_and_gravity", [False, True])

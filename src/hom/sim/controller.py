@@ -53,7 +53,8 @@ from hom.sim import controller_kernels as kernels
 from hom.sim.finger_chains import FingerChains
 from hom.sim.queries import (
     WitnessPair,
-    finger_contact_patches,
+    contact_owners,
+    contact_patches_by_owner,
     plant_contact_surfaces,
 )
 from hom.sim.scene import SceneInfo, finger_geometries
@@ -110,6 +111,7 @@ class _Finger:
     healthy: np.ndarray
     geom_poses: list = field(default_factory=list)  # X_B1G (4x4) of each of geom_ids
     spheres: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # bounding, in B1
+    single_pair: tuple | None = None  # (g, X_B1G, o, X_B0O): one geometry, one object part
     A: np.ndarray = field(default_factory=lambda: np.zeros((6, 0)))  # eq. 2's A, reused
     b: np.ndarray = field(default_factory=lambda: np.zeros(6))  # eq. 2's b, reused
 
@@ -127,6 +129,7 @@ class _Plan:
     guided: tuple[int, ...]  # free and pusher fingers (the pinch observations)
     palm_moves: bool  # a nonzero palm twist
     v_sep_shared: float | None  # the pinch's common v_sep,ref (None without a pinch)
+    contact_owner: dict  # geometry id -> finger number, of the commanded fingers (patches)
 
 
 @dataclass(slots=True)
@@ -231,6 +234,7 @@ class HomController(LeafSystem):
         self.lower, self.upper = lower, upper
         healthy_all = np.clip(np.array([cfg.healthy.get(n, 0.0) for n in names]), lower, upper)
         self.obj_id = tuple(scene.object_ids)  # the object's geometries (convex parts)
+        self._obj_set = set(self.obj_id)
         self.fingers: list[_Finger] = []
         for k, fi in enumerate(scene.fingers, start=1):
             hp = np.array([pos[j] for j in fi.joint_names])
@@ -309,6 +313,9 @@ class HomController(LeafSystem):
         self._obj_spheres = np.array([_bounding_sphere(inspector.GetShape(o), X)
                                       for o, X in self._obj_geoms]).reshape(-1, 4)
         self._prune = len(self._obj_geoms) > 1
+        for f in self.fingers:
+            if len(f.geom_ids) == 1 and len(self._obj_geoms) == 1:
+                f.single_pair = (f.geom_ids[0], f.geom_poses[0], *self._obj_geoms[0])
         self._palm_body = scene.palm_body
         # The finger bodies' poses and Jacobians from their joint chains (checked against
         # Drake here; a finger whose chain is not revolute joints keeps Drake's calls).
@@ -405,6 +412,12 @@ class HomController(LeafSystem):
         f = self.fingers[k - 1]
         if self._prune:
             best, d_best, pair = self._closest_pruned(query, f, X_WO, distances)
+        elif f.single_pair is not None:  # one geometry and one object part: the loop below
+            g, X_BG, o, X_OG = f.single_pair
+            best = query.ComputeSignedDistancePairClosestPoints(g, o)
+            d_best = best.distance
+            distances[g] = d_best if d_best < np.inf else np.inf
+            pair = (g, X_BG, X_OG)
         else:
             best = None
             d_best = 0.0
@@ -483,6 +496,16 @@ class HomController(LeafSystem):
             self.ctx, _KV, f.frame, p_B, self._world, self._world)
         return Jv[:, f.v_idx]
 
+    def _normal_direction(self, f: _Finger, p_W: np.ndarray, n_W: np.ndarray) -> np.ndarray:
+        """``g = J_C1ᵀ n``: finger ``f``'s joints' direction of a force along ``n_W`` at the
+        point ``p_W`` fixed to its body (finger columns), ``self._jac_point(f, p_W).T @ n_W``."""
+        if self._chains.exact[f.number - 1]:  # one compiled call, the same to the bit
+            out = np.empty(len(f.v_idx))
+            kernels.normal_joint_direction(self._body_pose(f), self._body_jacobian(f), f.v_idx,
+                                           p_W, n_W, out)
+            return out
+        return self._jac_point(f, p_W).T @ n_W
+
     def _plan(self, cmd: Command) -> _Plan:
         """The fingers to update in order (pinch/tripod, free, pusher), their weights, the
         sub-assemblies: derived once per command object (commands are immutable)."""
@@ -501,14 +524,17 @@ class HomController(LeafSystem):
             free=tuple(k for k, fc in cmd.fingers.items() if fc.mode == "free"),
             guided=tuple(k for k, fc in cmd.fingers.items() if fc.mode in ("free", "pusher")),
             palm_moves=bool(np.any(cmd.palm_twist)),
-            v_sep_shared=shared_separation(cmd, "pinch"))
+            v_sep_shared=shared_separation(cmd, "pinch"),
+            contact_owner=contact_owners({f.number: set(f.geom_ids) for f, _ in active}))
         self._plan_cache = plan
         return plan
 
     def _impedance(self, imp, forces) -> np.ndarray:
         """Joint torques of the impedance controller: force ``F`` at ``C1`` along its normal.
 
-        ``imp[k] = (F, g)`` with ``g = J_C1ᵀ n`` (the normal's joint-space direction).
+        ``imp[k] = (F, g)`` with ``g = J_C1ᵀ n`` (the normal's joint-space direction). The
+        update calls :func:`~hom.sim.controller_kernels.impedance_terms` (a finger a call, the
+        same to the bit); this is its reference.
         """
         tau = np.zeros(len(self.hand_q))
         for k, (_, g) in imp.items():
@@ -519,7 +545,8 @@ class HomController(LeafSystem):
         """Remove the normal component of the joint tracking error of fingers under impedance.
 
         So the inverse-dynamics PD does not fight the impedance force along ``C1``'s normal;
-        tangential motion stays position-controlled.
+        tangential motion stays position-controlled. The reference of
+        :func:`~hom.sim.controller_kernels.impedance_terms`, as :meth:`_impedance`.
         """
         for k, (_, g) in imp.items():
             f = self.fingers[k - 1]
@@ -706,8 +733,7 @@ class HomController(LeafSystem):
         near = self.gains.contact_query_distance
         if any(witness[f.number].distance < near for f, _, _ in active):
             surfaces = plant_contact_surfaces(self.contact_port.Eval(context))
-            patches = finger_contact_patches(
-                surfaces, {f.number: set(f.geom_ids) for f, _, _ in active}, self.obj_id)
+            patches = contact_patches_by_owner(surfaces, plan.contact_owner, self._obj_set)
             rec.n_polygons = sum(p.n_faces for p in patches.values())
         rec.gcf_s = rec.patch_s = time.perf_counter() - tg
         v_sep_shared = plan.v_sep_shared
@@ -792,7 +818,7 @@ class HomController(LeafSystem):
             if fc.force > 0.0 and w.distance < self.gains.impedance_engage_distance:
                 pen = max(0.0, -w.distance)
                 F = self.gains.k_impedance * max(0.0, fc.force - pen)
-                imp[k] = (F, self._jac_point(f, p_act_W).T @ n_W)
+                imp[k] = (F, self._normal_direction(f, p_act_W, n_W))
         for k in self.watch:
             rec.clearance[k] = self._clearance(query, k, witness.pair_distances)
         if imp:
@@ -812,10 +838,12 @@ class HomController(LeafSystem):
             # Pinch and tripod fingers regulate their normal force; a pusher in contact drives
             # the object kinematically (eq. 3) with the impedance force on top; a pusher not
             # yet in contact approaches (``pusher_approach_speed``) under its position loop.
-            self._release_normal({k: v_ for k, v_ in imp.items()
-                                  if cmd.finger(k).mode in ("pinch", "tripod")},
-                                 theta, theta_ref)
-            tau_extra = self._impedance(imp, forces)
+            # (:meth:`_release_normal` and :meth:`_impedance`, a finger a compiled call)
+            tau_extra = np.zeros(len(self.hand_q))
+            for k, (_, g) in imp.items():
+                kernels.impedance_terms(g, self.fingers[k - 1].hand_pos, forces[k],
+                                        cmd.finger(k).mode in ("pinch", "tripod"), theta,
+                                        theta_ref, tau_extra)
         # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
         M = plant.CalcMassMatrix(ctx)
         if self._forces is not None:  # C(q, v) v - tau_g(q) in one call

@@ -22,6 +22,9 @@ overhead, ~1 us, dominated the arithmetic):
   inverse-dynamics torques ``τ = M(q) (k_p (θ_ref − θ) + k_d (u_ref − u)) + C(q, v) − τ_g(q)``
   on the finger joints (plus the impedance torques), ``C − τ_g`` on the palm's, written with
   the references into the controller's discrete state.
+* :func:`normal_joint_direction` and :func:`impedance_terms`: the impedance controller
+  (Methods D): a finger's ``g = J_C1ᵀ n``, the normal component of its tracking error
+  released from ``θ_ref``, its torques ``F g``.
 
 Results go into output arguments (numba boxes each array it returns for ~1 us).
 
@@ -45,7 +48,8 @@ from hom.jit import njit, numba  # sets numba's cache dir (the user cache) befor
 from hom.planner_kernel import STATUS_OPTIMAL, solve_eq2
 
 __all__ = ["witness_points", "finger_terms", "finger_step", "relative_pose",
-           "integrate_reference", "joint_torques", "pair_bounds", "STATUS_GCF_FAILED"]
+           "integrate_reference", "joint_torques", "pair_bounds", "normal_joint_direction",
+           "impedance_terms", "STATUS_GCF_FAILED"]
 
 #: :func:`finger_step`'s status when the GCF could not be formed (zero normal, bad shapes);
 #: other statuses are :func:`hom.planner_kernel.solve_eq2`'s.
@@ -381,3 +385,44 @@ def point_jacobian(X_WB, J_b, v_idx, p_W, out) -> None:
         vz = J_b[5, c] + wx * py - wy * px
         for i in range(3):
             out[i, j] = X_WB[i, 0] * vx + X_WB[i, 1] * vy + X_WB[i, 2] * vz
+
+
+@njit((_M, _M, numba.int64[::1], _V, _V, _OUT1), cache=True, error_model="numpy")
+def normal_joint_direction(X_WB, J_b, v_idx, p_W, n_W, out) -> None:
+    """``out = J_Cᵀ n``: the joints' direction of a force along ``n_W`` at the point ``p_W``
+    fixed to the finger body (``J_C`` :func:`point_jacobian`'s), the impedance controller's
+    ``g`` (Methods D). numpy's ``J_C.T @ n`` on a 3-row matrix is the same sequential sum of
+    three products a column."""
+    J = np.empty((3, v_idx.shape[0]))
+    point_jacobian(X_WB, J_b, v_idx, p_W, J)
+    for j in range(v_idx.shape[0]):
+        out[j] = J[0, j] * n_W[0] + J[1, j] * n_W[1] + J[2, j] * n_W[2]
+
+
+@njit((_F64[::1], numba.int64[::1], _F64, numba.boolean, _F64[::1], _F64[::1], _OUT1),
+      cache=True, error_model="numpy")
+def impedance_terms(g, hand_pos, force, release, theta, theta_ref, tau) -> None:
+    """One finger under impedance, its joints ``hand_pos`` in the hand arrays (Methods D).
+
+    With ``release`` (pinch and tripod fingers) the normal component of the joint tracking
+    error is removed from ``θ_ref`` (the inverse-dynamics PD does not fight the force):
+    ``θ_ref -= g (gᵀ (θ_ref − θ)) / gᵀg`` unless ``gᵀg < 1e-12``; then the impedance torques
+    ``tau += force g``. In place, the arithmetic of the numpy formulas to the bit (their dot
+    products of a finger's few joints are sequential sums)."""
+    n = hand_pos.shape[0]
+    if release:
+        gg = 0.0
+        for i in range(n):
+            gg += g[i] * g[i]
+        if gg >= 1e-12:
+            ge = 0.0
+            for i in range(n):
+                j = hand_pos[i]
+                ge += g[i] * (theta_ref[j] - theta[j])
+            s = ge / gg
+            for i in range(n):
+                j = hand_pos[i]
+                theta_ref[j] -= g[i] * s
+    for i in range(n):
+        j = hand_pos[i]
+        tau[j] += force * g[i]

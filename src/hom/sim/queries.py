@@ -149,8 +149,19 @@ def finger_contact_patches(surfaces, finger_ids: dict[int, set], object_ids) -> 
     results, :func:`plant_contact_surfaces`); a finger body with several geometries in
     contact merges them, weighted by their pressure integrals.
     """
-    owner = {gid: k for k, ids in finger_ids.items() for gid in ids}
-    obj = set(_as_ids(object_ids))
+    return contact_patches_by_owner(surfaces, contact_owners(finger_ids), set(_as_ids(object_ids)))
+
+
+def contact_owners(finger_ids: dict[int, set]) -> dict:
+    """Geometry id -> its finger number (``owner`` of :func:`contact_patches_by_owner`), from
+    finger number -> its geometry ids."""
+    return {gid: k for k, ids in finger_ids.items() for gid in ids}
+
+
+def contact_patches_by_owner(surfaces, owner: dict, obj: set) -> dict:
+    """:func:`finger_contact_patches` with the finger of each geometry id (``owner``,
+    :func:`contact_owners`) and the object's geometry ids as a set: what a caller may keep
+    while its fingers stay the same."""
     merged: dict[int, list[ContactPatch]] = {}
     for s in surfaces:
         m, n = s.id_M(), s.id_N()
