@@ -146,3 +146,32 @@ def test_contact_frame_is_the_closest_points_and_normal(finger, obj):
         else:
             cases["offset"] += 1
     assert all(cases.values()), cases
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_contact_step_is_contact_frame_then_step(fast):
+    """One call for a finger whose filters run equals contact_frame, then step on its
+    points: to the bit, over 100 periods (the filters' states too)."""
+    sf, so = SURFACES["capsule"](), SURFACES["icosphere"]()
+    a, b = (ContactEstimator.from_surfaces({1: sf}, so, fast=fast) for _ in range(2))
+    rng = np.random.default_rng(11)
+    X1, X0 = _pose(rng), _pose(rng)
+    cop = so.closest_point(X0[:3, :3].T @ (np.array([0.0, 0.0, 0.05]) - X0[:3, 3])).point
+    cop = X0[:3, :3] @ cop + X0[:3, 3]
+    nrm = np.array([0.0, 0.0, 1.0])
+    for e in (a, b):
+        p1, p0, _ = e.contact_frame(1, cop, nrm, X1, X0)
+        e.start(1, p1, p0, X1, X0, np.array([0.0, 1.0, 0.0]))
+    for i in range(100):
+        X1 = X1.copy()
+        X1[:3, 3] += rng.normal(size=3) * 1e-4
+        q = cop + rng.normal(size=3) * 2e-3
+        v_roll = rng.normal(size=2) * (0.5 if i % 3 else 0.0)
+        v_slide = rng.normal(size=2) * 0.02
+        got = a.contact_step(1, q, nrm, v_roll, v_slide, X1, X0, 0.002)
+        p1, p0, n1 = b.contact_frame(1, q, nrm, X1, X0)
+        ref = (p1, p0, n1, *b.step(1, v_roll, v_slide, p1, p0, X1, X0, 0.002)[:2])
+        for x, y in zip(got, ref, strict=True):
+            np.testing.assert_array_equal(x, y)
+    for x, y in zip(a.action_points(1), b.action_points(1), strict=True):
+        np.testing.assert_array_equal(x, y)

@@ -6,6 +6,8 @@ The same arithmetic as the Python reference path, moved into one call each:
   closest to a world point (``ContactEstimator.closest_points``), the body at pose ``X_WB``;
 * :func:`contact_frame`: both of those for the centre of pressure, and the normal from it
   to the finger's point (``ContactEstimator.contact_frame``, Methods B);
+* :func:`contact_step`: :func:`contact_frame`, then :func:`estimator_step` on the points
+  (``ContactEstimator.contact_step``: a finger in contact whose filters run);
 * :func:`estimator_step`: one period of a finger's two complementary filters
   (``ContactEstimator.step``: the curvature tensors at both action points, the roll-slide
   reference geodesic velocities in damped least squares, then eqs. 4-6 on each body with
@@ -34,7 +36,8 @@ import numpy as np
 
 from hom.jit import njit
 
-__all__ = ["build_bvh", "closest_world", "contact_frame", "estimator_step", "filter_reset",
+__all__ = ["build_bvh", "closest_world", "contact_frame", "contact_step", "estimator_step",
+           "filter_reset",
            "surface_arrays", "STATE_SIZE", "MIN_NORMAL_OFFSET"]
 
 #: m: below this distance from the centre of pressure to the finger's closest point (about
@@ -560,3 +563,21 @@ def filter_reset(st, p_B, hint_B, use_hint, rows, curv, lo, hi, child, start, co
     st[9], st[10], st[11] = n2, y2, z2
     st[12] = f
     st[13] = kmin
+
+
+@njit(cache=True)
+def contact_step(st1, st0, cop_W, nrm_W, X_WB1, X_WB0, v_roll, v_slide, dt, gains,
+                 rows1, curv1, lo1, hi1, child1, start1, count1, order1,
+                 rows0, curv0, lo0, hi0, child0, start0, count0, order0, out):
+    """:func:`contact_frame` for the centre of pressure, then :func:`estimator_step` with the
+    GCF origins it found as the measurements, in one call (a finger whose filters run).
+    ``out`` (6x3) gets the rows ``p1``, ``p0``, ``n1`` (the GCF), ``C1``, ``C1``'s normal and
+    ``C0`` (world)."""
+    contact_frame(cop_W, nrm_W, X_WB1, X_WB0, rows1, curv1, lo1, hi1, child1, start1, count1,
+                  order1, rows0, curv0, lo0, hi0, child0, start0, count0, order0, out[0:3])
+    res = np.empty(9)
+    estimator_step(st1, st0, X_WB1, X_WB0, out[0], out[1], v_roll, v_slide, dt, gains,
+                   rows1, curv1, lo1, hi1, child1, start1, count1, order1,
+                   rows0, curv0, lo0, hi0, child0, start0, count0, order0, res)
+    for i in range(3):
+        out[3, i], out[4, i], out[5, i] = res[i], res[3 + i], res[6 + i]

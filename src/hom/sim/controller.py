@@ -751,7 +751,14 @@ class HomController(LeafSystem):
             X_WB1 = self._body_pose(f)
             patch = patches.get(k)
             in_contact = patch is not None
-            if in_contact:
+            if in_contact and est is not None and est.active(k):
+                # the GCF origins and normal, then the filters (eqs. 4-6), in one call
+                vr = fc.v_ref
+                p1, p0, n1, p_act_W, n_W = est.contact_step(
+                    k, patch.cop_W, patch.normal_W, vr[1:3], vr[4:6], X_WB1, X_WO,
+                    CONTROL_PERIOD)
+                rec.action_point[k] = p_act_W
+            elif in_contact:
                 p1, p0, n1 = self._contact_points(f, patch, X_WB1, X_WO)
                 p_act_W, n_W = p1, n1
                 if est is not None:

@@ -196,6 +196,24 @@ class ContactEstimator:
         c0_W = X_WB0[:3, :3] @ f0.p_BC + X_WB0[:3, 3]
         return c1_W, n1_W, c0_W
 
+    def contact_step(self, k: int, cop_W: np.ndarray, nrm_W: np.ndarray, v_roll_ref,
+                     v_slide_ref, X_WB1: np.ndarray, X_WB0: np.ndarray, dt: float):
+        """:meth:`contact_frame`, then :meth:`step` on the GCF origins it gives, for finger
+        ``k`` whose filters run (:meth:`active`): ``(p1, p0, n1, C1, n_C1)``, world frame.
+        The fast path is one compiled call (:func:`hom.estimation.kernels.contact_step`),
+        the two methods' arithmetic to the bit."""
+        if not self.fast:
+            p1, p0, n1 = self.contact_frame(k, cop_W, nrm_W, X_WB1, X_WB0)
+            c1, nc1, _ = self.step(k, v_roll_ref, v_slide_ref, p1, p0, X_WB1, X_WB0, dt)
+            return p1, p0, n1, c1, nc1
+        st1, st0 = self._states[k]
+        out = np.empty((6, 3))
+        ek.contact_step(st1, st0, np.asarray(cop_W, float), np.asarray(nrm_W, float),
+                        _c(X_WB1), _c(X_WB0), np.array(v_roll_ref, float),
+                        np.array(v_slide_ref, float), dt, self._kernel_gains,
+                        *self._finger_arrays[k], *self._object_arrays, out)
+        return out[0], out[1], out[2], out[3], out[4]
+
 
 def _c(X: np.ndarray) -> np.ndarray:
     """A pose as a C-ordered float array (the kernels' one signature)."""
