@@ -20,8 +20,12 @@ rule out are queried; the per-finger GCF, eq. 1 and eq. 2 are one compiled call 
 of the update (θ_ref, τ into the discrete state) another (:mod:`hom.sim.controller_kernels`);
 ``C(q, v) - τ_g(q)`` is one inverse-dynamics call; what follows from the command alone (the
 fingers' order, sub-assemblies, planner weights) is kept while the command stays the same.
-What remains is mostly Drake: signed-distance queries, the mass matrix and inverse dynamics,
-and, in contact, the contact surfaces' centres of pressure and the contact estimation.
+In contact, a finger's centre of pressure costs three binding calls a contact polygon
+(pydrake 1.51 has no bulk accessors; :func:`hom.sim.queries.centre_of_pressure` gathers them
+with ``map``, no Python frame a face), its GCF origins, normal and filter period are one
+compiled call (:meth:`hom.sim.surfaces.ContactEstimator.contact_step`), and so are the
+impedance's ``J_C1ᵀ n`` and its torques. What remains is mostly Drake: signed-distance
+queries, those per-polygon calls, the mass matrix and inverse dynamics.
 
 Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``contact_results``
 (in, the plant's, for the hydroelastic contact surfaces), ``actuation`` (out,

@@ -87,8 +87,11 @@ class ContactEstimator:
         k = next(iter(self.finger_surface))
         X, p = np.eye(4), np.zeros(3)
         p1, p0 = self.closest_points(k, p, X, X)
-        self.start(k, p1, p0, X, X, np.array([1.0, 0.0, 0.0]))
+        n = np.array([1.0, 0.0, 0.0])
+        self.contact_frame(k, p, n, X, X)
+        self.start(k, p1, p0, X, X, n)
         self.step(k, np.zeros(2), np.zeros(2), p1, p0, X, X, 0.002)
+        self.contact_step(k, p, n, np.zeros(2), np.zeros(2), X, X, 0.002)
         self.stop(k)
 
     # -------------------------------------------------------------- closest points
