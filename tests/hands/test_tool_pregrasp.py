@@ -12,6 +12,7 @@ from hom.experiments.screwdriver import request, spec
 from hom.hands.search import load_hand
 from hom.hands.tool_pregrasp import (
     ToolPinchRequest,
+    cache_key,
     hanging_pose,
     solve_tool_pregrasp,
     tool_pregrasp,
@@ -75,6 +76,27 @@ def test_cached_by_content(solved):
     assert again.pregrasp.joints == first.pregrasp.joints == res.pregrasp.joints
     assert np.allclose(again.pregrasp.palm_xyz, res.pregrasp.palm_xyz)
 
+
+
+def test_the_cache_key_follows_the_tools_geometry_not_only_its_parameters():
+    """A change in how the tool's mesh is built (same parameters) must not reuse a pregrasp
+    solved against the old mesh."""
+    cfg, sd = load_hand("custom_a"), spec()
+    req = request(sd)
+
+    class Rebuilt:  # the same parameters, another mesh
+        def __init__(self, tool):
+            self.tool = tool
+
+        def to_dict(self):
+            return self.tool.to_dict()
+
+        def geometry_key(self):
+            return self.tool.geometry_key() + "-rebuilt"
+
+    assert cache_key(cfg, sd, req) == cache_key(cfg, spec(), req)
+    assert cache_key(cfg, Rebuilt(sd), req) != cache_key(cfg, sd, req)
+    assert sd.geometry_key() == spec().geometry_key()
 
 
 def test_missing_finger_is_a_clear_error():

@@ -375,3 +375,17 @@ def test_register_and_drop_on_the_table(parts, tmp_path):
     v = plant.GetVelocities(pctx)
     assert np.linalg.norm(v[3:]) < 1e-3 and np.linalg.norm(v[:3]) < 0.05
     assert -5e-4 < SPEC.lowest_point_z(X) < 1e-4  # touching, barely penetrating
+
+
+def test_the_geometry_key_is_the_meshes_content():
+    """Same parameters, same key; the same parameters with a mesh built otherwise (one vertex
+    moved by 0.1 mm) give another."""
+    import copy
+
+    a, b = ScrewdriverSpec(), ScrewdriverSpec()
+    assert a.geometry_key() == b.geometry_key()
+    moved = copy.deepcopy(a._mesh)
+    moved.V[0, 0] += 1e-4
+    b.__dict__["_mesh"] = moved  # what a change in the mesh construction would give
+    b.__dict__["_parts"] = a._parts
+    assert b.to_dict() == a.to_dict() and b.geometry_key() != a.geometry_key()

@@ -296,14 +296,21 @@ def hanging_pose(X_WO: RigidTransform, p1_W: np.ndarray, p2_W: np.ndarray) -> Ri
     return X_turn.multiply(X_WO)
 
 
+def cache_key(config: HandConfig, obj, req: ToolPinchRequest) -> str:
+    """The key of :func:`tool_pregrasp`'s cache entry: the solver's :data:`VERSION`, the
+    hand's config, the tool's parameters and geometry, the request."""
+    cfg_text = config.path.read_text() if config.path and config.path.exists() else config.name
+    geometry = obj.geometry_key() if hasattr(obj, "geometry_key") else ""
+    return content_key(VERSION, cfg_text, json.dumps(obj.to_dict(), sort_keys=True), geometry,
+                       json.dumps(asdict(req), sort_keys=True))
+
+
 def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = None,
                   hand_path=None) -> ToolPregrasp:
-    """:func:`solve_tool_pregrasp`, cached by the hand's config, the tool and the request."""
+    """:func:`solve_tool_pregrasp`, cached by the hand's config, the tool (its parameters and
+    the content of its geometry, :meth:`geometry_key` where it has one) and the request."""
     req = request or ToolPinchRequest()
-    cfg_text = config.path.read_text() if config.path and config.path.exists() else config.name
-    key = content_key(VERSION, cfg_text, json.dumps(obj.to_dict(), sort_keys=True),
-                      json.dumps(asdict(req), sort_keys=True))
-    path = entry_dir("tool_pregrasps", key) / "pregrasp.json"
+    path = entry_dir("tool_pregrasps", cache_key(config, obj, req)) / "pregrasp.json"
     if path.exists():
         d = json.loads(path.read_text())
         p = d["pregrasp"]
@@ -316,5 +323,5 @@ def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = No
     return res
 
 
-__all__ = ["ToolPinchRequest", "ToolPregrasp", "hanging_pose", "solve_tool_pregrasp",
+__all__ = ["ToolPinchRequest", "ToolPregrasp", "cache_key", "hanging_pose", "solve_tool_pregrasp",
            "tool_pregrasp"]

@@ -212,15 +212,21 @@ class ScrewdriverSpec:
                                      self.name, np.array(HANDLE_RGBA))
         return ids
 
+    def geometry_key(self) -> str:
+        """A content key of the geometry Drake and the estimator get: the mesh and its convex
+        parts. Caches of what is solved against the tool (its pregrasps) include it: the
+        parameters alone miss a change in how the mesh is built."""
+        return content_key("screwdriver-obj", VERSION, self._mesh.V.tobytes(),
+                           self._mesh.F.tobytes(),
+                           *[p.tobytes() for part in self._parts for p in part])
+
     def _drake_files(self) -> dict:
         """OBJ files of the convex parts and of the visual mesh, in the user cache."""
         from hom.geometry.collision import write_obj
 
         parts = self._parts
         V, F = self._mesh.V, self._mesh.F
-        key = content_key("screwdriver-obj", VERSION, V.tobytes(), F.tobytes(),
-                          *[p.tobytes() for part in parts for p in part])
-        d = entry_dir("screwdriver", key)
+        d = entry_dir("screwdriver", self.geometry_key())
         out: dict = {"parts": [], "visual": d / "visual.obj"}
         for i, (Vp, Fp) in enumerate(parts):
             path = d / f"part_{i:03d}.obj"
