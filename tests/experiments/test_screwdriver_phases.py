@@ -281,3 +281,29 @@ def test_the_palm_sets_the_gripped_tool_upright_about_its_tip(tilt_deg):
     rate = (tilt(_palm_tool_obs(X_WP_h, X_WO_h)) - tilt(o)) / h
     assert rate == pytest.approx(-min(2.0 * np.deg2rad(tilt_deg), np.deg2rad(40.0)), rel=1e-3)
     assert np.linalg.norm(X_WO_h[:3, 3] - X_WO[:3, 3]) / h < 1e-6
+
+
+def test_the_first_turn_marks_the_pinch_and_every_retract_goes_back_there():
+    from hom.experiments import screwdriver as sd
+
+    first, later = sd.wield_cycle("1", last=False), sd.wield_cycle("2", last=False)
+    assert [first[0].name, later[0].name] == ["turn_1", "turn_2"]
+    for k in sd.PAIR:
+        assert first[0].command.fingers[k].mark
+        assert not later[0].command.fingers[k].mark
+    retracts = [p for p in first + later if p.name.startswith("retract_")]
+    assert [p.name for p in retracts] == ["retract_1", "retract_2"]
+    for p in retracts:
+        assert all(p.command.fingers[k].to_mark for k in sd.PAIR)
+
+
+def test_finger_2_goes_with_the_freed_tool_in_every_release():
+    from hom.experiments import screwdriver as sd
+
+    releases = [p for p in sd.regrasp_phases("0", to_mark=False) + sd.wield_cycle("1", False)
+                if p.name.startswith("release_")]
+    assert [p.name for p in releases] == ["release_0", "release_1"]
+    for p in releases:
+        f2 = p.command.fingers[sd.PUSHER]
+        assert f2 is sd.FOLLOW and f2.mode == "free" and f2.force > 0.0
+        assert all(p.command.fingers[k] is sd.LET_GO for k in sd.PAIR)
