@@ -283,16 +283,16 @@ def test_the_palm_sets_the_gripped_tool_upright_about_its_tip(tilt_deg):
     assert np.linalg.norm(X_WO_h[:3, 3] - X_WO[:3, 3]) / h < 1e-6
 
 
-def test_the_first_turn_marks_the_pinch_and_every_retract_goes_back_there():
+def test_each_turn_marks_the_pinch_and_its_retract_goes_back_there():
     from hom.experiments import screwdriver as sd
 
-    first, later = sd.wield_cycle("1", last=False), sd.wield_cycle("2", last=False)
-    assert [first[0].name, later[0].name] == ["turn_1", "turn_2"]
-    for k in sd.PAIR:
-        assert first[0].command.fingers[k].mark
-        assert not later[0].command.fingers[k].mark
-    retracts = [p for p in first + later if p.name.startswith("retract_")]
+    phases = sd.wield_cycle("1", last=False) + sd.wield_cycle("2", last=False)
+    turns = [p for p in phases if p.name.startswith("turn_")]
+    retracts = [p for p in phases if p.name.startswith("retract_")]
+    assert [p.name for p in turns] == ["turn_1", "turn_2"]
     assert [p.name for p in retracts] == ["retract_1", "retract_2"]
+    for p in turns:
+        assert all(p.command.fingers[k].mark for k in sd.PAIR)
     for p in retracts:
         assert all(p.command.fingers[k].to_mark for k in sd.PAIR)
 

@@ -430,11 +430,9 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
         apart = err is not None and o.t_phase > 0.1 and abs(err) > np.deg2rad(APART_DEG)
         return abs(memo["turned"]) >= np.deg2rad(TURN_DEG) or apart or stalled
 
-    # The mark is the pinch's joints when the first turn starts (after the regrasp to
-    # opposite places), kept for every later retract: a retract that ran out of time, or a
-    # grip that closed off its mark, then does not become the next turn's mark (custom_b's
-    # turns 3-5 ended at once, 45 deg from opposite, when each turn marked its own start).
-    grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True, mark=tag == "1")
+    # Each turn marks its start, where the following retract goes back to. (Keeping the first
+    # turn's mark for every retract instead: custom_b 5 cycles, 132.7 deg, against 6, 149.8.)
+    grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True, mark=True)
     phases: list[Phase] = [
         Steered(f"turn_{tag}", _cmd(grip, FOLLOW, object_twist=turn), 2.5, until=turned,
                 until_name=f"{TURN_DEG} deg about the long axis, fingers 1 and 3 more "
@@ -455,8 +453,8 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
     return phases + regrasp_phases(tag, to_mark=True)
 
 
-# Fingers 1 and 3 going back, in joint space, to the pose they had when the first turn started
-# (the pinch's ``mark``): the same posture each turn. Going back around the handle to their
+# Fingers 1 and 3 going back, in joint space, to the pose they had when the turn started (the
+# pinch's ``mark``): the same posture each turn. Going back around the handle to their
 # azimuths instead left custom_a's finger 3 at its abduction limit in other postures, where
 # its next turns stalled (2.4 and 1.8 deg of 25).
 TO_MARK = FingerCommand("hold", to_mark=True)
@@ -472,7 +470,7 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
     """Fingers 1 and 3 ease the pinch and let go (finger 2 holds the tool down on its cap,
     going with it, :data:`FOLLOW`: as a pusher it followed its own contact normal and
     custom_b's, on the cap's rounded rim, pushed the freed tool over),
-    go back (``to_mark``: to their joints when the first turn started, :data:`TO_MARK`; else
+    go back (``to_mark``: to their joints when the turn started, :data:`TO_MARK`; else
     around the handle to opposite places, :func:`retract_targets` of where they let go),
     close and pinch again."""
     memo: dict = {}
