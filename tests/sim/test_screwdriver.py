@@ -73,8 +73,8 @@ def test_wuji_screwdriver_picked_and_lowered(wuji_full):
 
 @pytest.mark.slow
 @pytest.mark.xfail(reason="with a pregrasp solved afresh (the cached one was stale) wuji's "
-                   "finger 2 presses the handle's side under the cap, not the cap: 2 cycles, "
-                   "35 deg, dropped (measured)", strict=False)
+                   "finger 2 presses the handle's side under the cap, not the cap: 4 cycles, "
+                   "85.7 deg, tip on the table 0.53, dropped (measured)", strict=False)
 def test_wuji_screwdriver_meets_the_issue_checks(wuji_full):
     """Issue 8's checks on wuji."""
     res, _ = wuji_full
@@ -116,7 +116,7 @@ def custom_b_full(tmp_path_factory):
 @pytest.mark.slow
 def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
     """custom_b picks, loads and wields the tool (issue 8's checks; measured 0.09 deg, 1.0,
-    5 cycles, 133 deg): in the releases finger 2, on the cap's rounded rim, goes with the
+    6 cycles, 150 deg): in the releases finger 2, on the cap's rounded rim, goes with the
     freed tool instead of pushing along its contact normal."""
     res, _ = custom_b_full
     m = res.metrics
