@@ -149,7 +149,7 @@ def test_the_retract_steer_slides_each_finger_the_shorter_way_to_its_target():
 
     memo: dict = {}
     home = {1: -np.deg2rad(30.0), 3: np.pi - np.deg2rad(30.0)}  # opposite already
-    steer = retract_to_steer(lambda: home, memo)
+    steer = retract_to_steer(memo, home=home)
     extra = {"azimuth_1": 0.0, "azimuth_3": np.pi - 0.2,
              "circ_y_1": 1.0, "circ_z_1": 0.0, "circ_y_3": 0.0, "circ_z_3": 1.0}
     o = _tool_obs(extra=extra)
@@ -165,7 +165,7 @@ def test_the_retract_steer_slides_each_finger_the_shorter_way_to_its_target():
     assert at_targets(memo)(o)
     # Without a home (the first regrasp), the places where they let go, made opposite.
     memo.clear()
-    retract_to_steer(lambda: None, memo)(o, Phase("retract", Command()))
+    retract_to_steer(memo)(o, Phase("retract", Command()))
     assert (memo["targets"][3] - memo["targets"][1]) % (2 * np.pi) == pytest.approx(np.pi)
 
 

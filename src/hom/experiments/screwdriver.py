@@ -270,12 +270,12 @@ def retract_targets(az1: float, az3: float) -> dict[int, float]:
     return {PAIR[0]: _wrapped(az1 + 0.5 * e), PAIR[1]: _wrapped(az3 - 0.5 * e)}
 
 
-def retract_to_steer(home: Callable[[], dict], memo: dict,
-                     hover: float = 0.005) -> Callable:
-    """Fingers 1 and 3, free, slide around the handle to :func:`retract_targets` of
-    ``home()`` (their azimuths when the turn started; decided at the phase's start, kept in
-    ``memo``) at ``hover`` from it, each along the shorter way, slowing within 10 deg of its
-    target."""
+def retract_to_steer(memo: dict, hover: float = 0.005,
+                     home: dict[int, float] | None = None) -> Callable:
+    """Fingers 1 and 3, free, slide around the handle to :func:`retract_targets` of ``home``
+    (azimuths by finger; by default theirs at the phase's start, where they let go; the
+    targets are decided then and kept in ``memo``) at ``hover`` from it, each along the
+    shorter way, slowing within 10 deg of its target."""
 
     def steer(o: Observation, ph: Phase) -> Command:
         if o.t_phase <= 1e-9:
@@ -284,7 +284,7 @@ def retract_to_steer(home: Callable[[], dict], memo: dict,
         if any(v is None for v in az.values()):
             return ph.command
         if "targets" not in memo:
-            h = home() or az
+            h = home or az
             memo["targets"] = retract_targets(h[PAIR[0]], h[PAIR[1]])
         fingers = {}
         for k in PAIR:
@@ -487,7 +487,7 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
     else:
         back = Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
                        until_name="fingers 1 and 3 back at their places around the tool, made "
-                       "opposite", steer=retract_to_steer(lambda: None, memo))
+                       "opposite", steer=retract_to_steer(memo))
     def ease(o: Observation, ph: Phase) -> Command:
         a = min(1.0, o.t_phase / EASE_S)
         return _cmd(_pinch(TURN_DEPTH + a * (EASED_DEPTH - TURN_DEPTH), zero=("roll",),

@@ -420,7 +420,7 @@ class HomController(LeafSystem):
             g, X_BG, o, X_OG = f.single_pair
             best = query.ComputeSignedDistancePairClosestPoints(g, o)
             d_best = best.distance
-            distances[g] = d_best if d_best < np.inf else np.inf
+            distances[g] = d_best
             pair = (g, X_BG, X_OG)
         else:
             best = None
