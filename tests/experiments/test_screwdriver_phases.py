@@ -169,6 +169,44 @@ def test_the_retract_steer_slides_each_finger_the_shorter_way_to_its_target():
     assert (memo["targets"][3] - memo["targets"][1]) % (2 * np.pi) == pytest.approx(np.pi)
 
 
+def test_the_cap_approach_centres_finger_2_before_it_comes_down():
+    """Finger 2 moves across toward the tool's axis at CENTRE_GAIN times its offset (capped at
+    the 20 mm/s step) and along its normal fast only near the axis."""
+    from hom.commands import Command, Phase
+    from hom.experiments.common import LINEAR_STEP
+    from hom.experiments.screwdriver import (
+        CENTRE_FULL,
+        CENTRE_GAIN,
+        CENTRE_SLOW,
+        CENTRE_STOP,
+        PUSHER,
+        cap_approach_steer,
+    )
+    from hom.gcf import SEP, SLIDE
+
+    def v(off_y: float, off_z: float, off_x: float = 0.0) -> np.ndarray:
+        d = float(np.linalg.norm([off_x, off_y, off_z]))
+        o = _tool_obs(extra={f"axis_offset_x_{PUSHER}": off_x, f"axis_offset_y_{PUSHER}": off_y,
+                             f"axis_offset_z_{PUSHER}": off_z, f"axis_distance_{PUSHER}": d})
+        fc = cap_approach_steer(o, Phase("approach_2", Command())).fingers[PUSHER]
+        assert fc.mode == "free"
+        return fc.v_ref
+
+    far = v(0.0024, -0.0032)  # 4 mm off: across, and closer only slowly
+    assert far[SEP] == pytest.approx(CENTRE_SLOW * LINEAR_STEP)
+    assert far[SLIDE[0]] == pytest.approx(CENTRE_GAIN * 0.0024)
+    assert far[SLIDE[1]] == pytest.approx(CENTRE_GAIN * -0.0032)
+    near = v(0.001, 0.0)  # within CENTRE_FULL: down at full speed
+    assert near[SEP] == pytest.approx(LINEAR_STEP)
+    assert near[SLIDE[0]] == pytest.approx(CENTRE_GAIN * 0.001)
+    mid = 0.5 * (CENTRE_FULL + CENTRE_STOP)
+    assert v(mid, 0.0)[SEP] == pytest.approx(0.5 * LINEAR_STEP)
+    big = v(0.05, 0.0)  # the step caps the sideways speed
+    assert np.hypot(big[SLIDE[0]], big[SLIDE[1]]) == pytest.approx(LINEAR_STEP)
+    assert np.allclose(v(0.0, 0.0)[:3], 0.0)  # no turning: v_ref's angular part is zero
+    assert v(0.0, 0.0)[SEP] == pytest.approx(LINEAR_STEP)
+
+
 def test_antipodal_error():
     from hom.experiments.screwdriver import antipodal_error
 

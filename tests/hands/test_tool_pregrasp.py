@@ -46,8 +46,27 @@ def test_cap_finger_waits_over_the_hanging_tools_top(solved):
     cfg, sd, res = solved
     req = request(sd)
     assert abs(res.cap_distance - req.cap_hover) < 0.004, res.cap_distance
-    assert res.cap_offset < 0.005  # within the 5.25 mm cap's top
+    assert res.cap_offset < 0.005  # within the 5 mm cap's flat top
     assert res.cap_alignment > 0.85
+    # come down on the cap, none of its other links (nor the other fingers') is on the tool
+    assert res.cap_touch_clearance > 0.0
+
+
+def test_the_station_of_least_total_cost_is_kept(solved):
+    """With candidate stations the solve keeps the one whose pinch and cap finger fit best:
+    solved alone there it is the same pregrasp, and another candidate costs more."""
+    from dataclasses import replace
+
+    cfg, sd, res = solved
+    req = request(sd)
+    assert len(req.stations) > 1 and res.station in req.stations
+    alone = solve_tool_pregrasp(cfg, sd, replace(req, station=res.station, stations=()))
+    assert alone.pregrasp.joints == res.pregrasp.joints
+    assert alone.total_cost == pytest.approx(res.total_cost)
+    other = max(req.stations, key=lambda s: abs(s - res.station))
+    worse = solve_tool_pregrasp(cfg, sd, replace(req, station=other, stations=()))
+    assert worse.total_cost >= res.total_cost
+    assert res.cap_cost > 0.0 and np.isfinite(res.cap_cost)
 
 
 def test_hanging_pose_turns_the_tool_up_about_the_pinch_axis():

@@ -366,3 +366,38 @@ def test_a_held_finger_goes_back_to_its_mark(tmp_path, monkeypatch):
     end = backs[-1]
     assert np.abs(end.q[hand_q][hp] - mark).max() < 0.01
     assert np.abs(end.theta_ref[hp] - mark).max() < 1e-3
+
+
+def test_tool_axis_observations_point_a_free_finger_across_to_the_axis():
+    """``axis_offset_*_k``: from the finger's witness point straight across to the tool's long
+    axis, in the finger's GCF L1 axes (x the normal toward the tool); ``axis_distance_k`` its
+    length. A tool tilted about world x, a finger 3 mm beside its axis and 8 mm above a
+    point on it, facing down the axis."""
+    from types import SimpleNamespace
+
+    from hom.gcf import frame_from_normal
+    from hom.sim.controller import HomController
+    from hom.sim.queries import WitnessPair
+    from hom.spatial import exp_so3
+
+    R_WO = exp_so3(np.array([0.2, 0.0, 0.0]))
+    X_WO = np.eye(4)
+    X_WO[:3, :3] = R_WO
+    X_WO[:3, 3] = [0.01, -0.02, 0.05]
+    z = R_WO[:, 2]
+    side = R_WO[:, 0]
+    p0 = X_WO[:3, 3] + 0.1 * z + 0.003 * side  # on the cap's top, 3 mm off the axis
+    p1 = p0 + 0.008 * z
+    n = -z  # from the finger toward the tool
+    X_WB = np.eye(4)
+    finger = SimpleNamespace(number=2, axis_B=np.array([0.0, 1.0, 0.0]))
+    stub = SimpleNamespace(fingers=[None, finger], _body_pose=lambda f: X_WB)
+    plan = SimpleNamespace(free=(2,), pinch=())
+    out = HomController._tool_axis_observations(stub, {2: WitnessPair(0.008, p1, p0, n)}, X_WO,
+                                                plan)
+    R = frame_from_normal(n, X_WB[:3, :3] @ finger.axis_B)
+    off = np.array([out[f"axis_offset_{c}_2"] for c in "xyz"])
+    assert np.allclose(R @ off, -0.003 * side, atol=1e-12)
+    assert off[0] == pytest.approx(0.0, abs=1e-12)  # across: no part along the normal
+    assert out["axis_distance_2"] == pytest.approx(0.003)
+    assert "azimuth_2" in out and "circ_y_2" in out

@@ -22,7 +22,7 @@ def _timeline(hand: str):
     X_OP = RigidTransform(RollPitchYaw(tp.pregrasp.palm_rpy), tp.pregrasp.palm_xyz)
     R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
     cfg = replace(cfg, pregrasp=tp.pregrasp)
-    return cfg, sd, S.timeline(cfg, sd, R_WP)
+    return cfg, sd, S.timeline(cfg, sd, R_WP, station=tp.station)
 
 
 def test_wuji_picks_the_screwdriver_off_its_rest(hands_dir):

@@ -72,6 +72,10 @@ REST_HEIGHT = 0.022  # m, the tool rest (fingertips reach below the handle's equ
 DIAMETRAL = 100.0  # the pregrasp's weight on the pinch contacts being diametral (1/m)
 LEVEL = 200.0  # the pregrasp's weight on the pinch axis being level (1/m)
 STATION_FROM_BACK = 0.018  # m, pinch station from the cap top (at 40 mm the tool slipped out)
+# m, the stations (from the cap top) the pregrasp tries, keeping the best fit of pinch and cap
+# finger (at 18 mm custom_a's and orca_v2's cap fingers end ~5 mm off the top's centre, at
+# 14 mm 0.1 and 0.7 mm)
+STATIONS_FROM_BACK = (0.014, 0.018)
 TURN_DEPTH = 0.016  # m, the pinch while turning (~4 N): less sideways push if not antipodal
 TURN_RATE = ANGULAR_STEP  # rad/s, the object body w_z reference while turning
 UPRIGHT_GAIN = 1.0  # 1/s, the turn's correction of the tool's tilt
@@ -100,7 +104,8 @@ def spec() -> OnRest:
 
 def request(sd) -> ToolPinchRequest:
     return ToolPinchRequest(pair=PAIR, station=sd.length - STATION_FROM_BACK,
-                            diametral=DIAMETRAL, level=LEVEL, cap_finger=PUSHER, cap_hover=CAP_WAIT)
+                            diametral=DIAMETRAL, level=LEVEL, cap_finger=PUSHER, cap_hover=CAP_WAIT,
+                            stations=tuple(sd.length - d for d in STATIONS_FROM_BACK))
 
 
 # ---------------------------------------------------------------------- observations
@@ -165,6 +170,31 @@ def loosen_steer(o: Observation, ph: Phase) -> Command:
     than dropping out of an abrupt release. (Holding the force once the swing had started
     stalled wuji's tool at 79 deg: gravity's torque falls as the tool nears vertical.)"""
     return _cmd(_pinch(loosen_depth(o.t_phase), zero=("spin",)))
+
+
+CENTRE_GAIN = 5.0  # 1/s, finger 2's sideways velocity toward the axis per metre off it
+CENTRE_FULL = 0.002  # m, finger 2 comes down at full speed this near the axis ...
+CENTRE_STOP = 0.004  # m, ... and at CENTRE_SLOW of it this far from it or further (a finger
+CENTRE_SLOW = 0.25  # that cannot move across, orca_v2's, still comes down, if slowly)
+
+
+def cap_approach_steer(o: Observation, ph: Phase) -> Command:
+    """Finger 2, free, comes down on the hanging tool's cap: across toward the tool's axis
+    (``CENTRE_GAIN`` times its offset ``axis_offset_*_2``, capped at the 20 mm/s step) and
+    along its normal (``v_sep``) fast only near the axis (full speed within ``CENTRE_FULL``,
+    ``CENTRE_SLOW`` of it from ``CENTRE_STOP`` on), so that it lands on the cap's flat top,
+    not on its rim or the handle's side, whatever the pregrasp left it off the centre and
+    however far from the predicted hang the tool came to rest."""
+    off = np.array([o.extra.get(f"axis_offset_{c}_{PUSHER}", 0.0) for c in "xyz"])
+    dist = float(o.extra.get(f"axis_distance_{PUSHER}", 0.0))
+    v = CENTRE_GAIN * off
+    n = float(np.linalg.norm(v))
+    if n > LINEAR_STEP:
+        v *= LINEAR_STEP / n
+    v[0] += LINEAR_STEP * float(np.clip((CENTRE_STOP - dist) / (CENTRE_STOP - CENTRE_FULL),
+                                        CENTRE_SLOW, 1.0))
+    return _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
+                FingerCommand("free", v_ref=_v(sep=v[0], slide_y=v[1], slide_z=v[2])))
 
 
 def align_steer(o: Observation, ph: Phase) -> Command:
@@ -348,8 +378,11 @@ def _wrapped(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
-def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timeline:
-    station = request(sd).station
+def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
+             station: float | None = None) -> Timeline:
+    """The phases; ``station``: the pinch's along the tool (m, object z; by default
+    :func:`request`'s), from which the lift clears the table."""
+    station = request(sd).station if station is None else station
     lift_h = station + LIFT_MARGIN
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
     both_touch = lambda o: o.t_phase > 0.2 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
@@ -373,9 +406,9 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray) -> Timel
         Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 3 * LOOSEN_S + 1.0,
                 until=hang,
                 until_name=f"hanging within {HANG_DEG} deg of vertical", steer=loosen_steer),
-        Phase("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
-                                 FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 3.0,
-              until=near2, until_name="finger 2 near"),
+        Steered("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
+                                   FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 3.0,
+                until=near2, until_name="finger 2 near", steer=cap_approach_steer),
         Phase("touch_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 1.5, until=touch2,
               until_name="finger 2 touches"),
         Steered("align", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)), PRESS), 4.0,
@@ -517,7 +550,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     X_OP = RigidTransform(RollPitchYaw(tp.pregrasp.palm_rpy), tp.pregrasp.palm_xyz)
     R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
     cfg = replace(config, pregrasp=tp.pregrasp)
-    tl = timeline(cfg, sd, R_WP)
+    tl = timeline(cfg, sd, R_WP, station=tp.station)
     ex = execute(NAME, cfg, tl, out, hand_path=hand_path, progress=progress,
                  snapshot_phases=SNAPSHOT_PHASES, obj=sd, observe_tool_axis=True)
     log = ex.log
@@ -528,7 +561,9 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                            "hang_tilt_deg": round(float(np.degrees(tp.hang_tilt)), 2),
                            "cap_distance_mm": round(tp.cap_distance * 1e3, 2),
                            "cap_offset_mm": round(tp.cap_offset * 1e3, 2),
-                           "cap_alignment": round(tp.cap_alignment, 3)}
+                           "cap_alignment": round(tp.cap_alignment, 3),
+                           "cap_touch_clearance_mm": round(tp.cap_touch_clearance * 1e3, 2),
+                           "station_from_cap_mm": round((sd.length - tp.station) * 1e3, 2)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in ex.run.controller.timeline.transitions]
     metrics["phases"] = phase_summary(log)
     metrics["build_s"] = round(ex.build_s, 2)

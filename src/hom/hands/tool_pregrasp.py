@@ -17,6 +17,11 @@ With ``cap_finger``, that finger's joints then put its pad ``cap_hover`` over th
 the cap's top of the tool as it will hang from this pinch (:func:`hanging_pose`), facing it:
 the finger waits there through the pick and the swing, and comes down on the cap.
 
+With ``stations``, the whole solve runs at each of those grasp stations and keeps the one of
+least total cost (the pinch's and the cap finger's): how well a hand's pinch and cap finger
+fit the tool changes by millimetres of station, and not alike on every hand (at 18 mm from
+the cap custom_a's cap finger ends 4.8 mm off the top's centre, at 14 mm 0.1 mm).
+
 A thin tool lying on a table cannot be pinched at its equator by fingertips wider than it is
 tall: the table term then lifts the contacts above the equator, and the antipodal term keeps
 them as opposed as that allows. The result is cached (keyed by the hand's config, the tool's
@@ -26,7 +31,8 @@ parameters and the request), so every run after the first starts at once.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+import sys
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
@@ -45,7 +51,8 @@ from hom.hands.pregrasp_scene import (
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "9"  # bump when the solver changes (cache key)
+VERSION = "13"  # bump when the solver changes (cache key)
+TOUCH_CLEARANCE = 0.002  # m, the cap finger's other links to the tool once its pad is on it
 
 
 @dataclass(frozen=True)
@@ -67,6 +74,9 @@ class ToolPinchRequest:
     # tool hangs about the pinch axis (:func:`hanging_pose`), ``cap_hover`` above it (m).
     cap_finger: int = 0
     cap_hover: float = 0.008
+    # Candidate stations (m along object z); empty: ``station`` alone. The solve keeps the
+    # candidate of least total cost (:attr:`ToolPregrasp.cost` + :attr:`ToolPregrasp.cap_cost`).
+    stations: tuple[float, ...] = ()
 
 
 @dataclass
@@ -78,10 +88,19 @@ class ToolPregrasp:
     other_clearance: float
     cost: float
     cap_distance: float = float("nan")  # the cap finger to the hanging tool (m)
-    cap_offset: float = float("nan")  # its witness point from the top's centre (m)
+    cap_offset: float = float("nan")  # its witness point from the top's centre, across (m)
     cap_alignment: float = float("nan")  # its normal . -z of the hanging tool (1: straight down)
     hang_tilt: float = float("nan")  # the hanging tool's axis from vertical (rad): the pinch
     # axis's slope
+    cap_cost: float = 0.0  # the cap posture's least-squares cost (0 without a cap finger)
+    # the cap finger's other links (and the other fingers') to the tool once its pad is on the
+    # cap (m; :data:`TOUCH_CLEARANCE` asked)
+    cap_touch_clearance: float = float("nan")
+    station: float = float("nan")  # the grasp station solved for (m along object z)
+
+    @property
+    def total_cost(self) -> float:
+        return self.cost + self.cap_cost
 
 
 def _finger(config: HandConfig, k: int):
@@ -93,8 +112,22 @@ def _finger(config: HandConfig, k: int):
 
 def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = None,
                         hand_path=None) -> ToolPregrasp:
-    """Solve (no cache) for a pregrasp pinching the lying tool ``obj`` with ``request.pair``."""
+    """Solve (no cache) for a pregrasp pinching the lying tool ``obj`` with ``request.pair``;
+    with ``request.stations``, at each of them, keeping the least total cost."""
     req = request or ToolPinchRequest()
+    if req.stations:
+        solved = []
+        show = sys.stderr.isatty()
+        for i, s in enumerate(req.stations):
+            if show:
+                sys.stderr.write(f"\r{config.name}: tool pregrasp, station {i + 1}/"
+                                 f"{len(req.stations)} ({s * 1e3:.1f} mm)")
+                sys.stderr.flush()
+            solved.append(solve_tool_pregrasp(config, obj, replace(req, station=float(s),
+                                                                   stations=()), hand_path))
+        if show:
+            sys.stderr.write("\n")
+        return min(solved, key=lambda r: r.total_cost)
     if config.pregrasp is None:
         raise HomError(f"{config.path}: no 'pregrasp' section (the hand's orientation comes "
                        f"from it); generate one with `hom hand pregrasp {config.path}`")
@@ -198,7 +231,7 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
             res.append(60.0 * max(0.0, other_clearance - min_distance(query, other_ids,
                                                                       obj_ids)))
         res.extend(0.02 * (z[: len(var_idx)] - healthy[var_idx]))
-        res.extend(0.05 * z[len(var_idx) + 3:])  # stay near the hand's usual orientation
+        res.extend(0.05 * z[n_var + 3:n_var + 6])  # stay near the hand's usual orientation
         return np.array(res)
 
     # Initial palm offset: the middle of the two fingertips 25 mm above the grasp station.
@@ -216,54 +249,84 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
         seeds.append(np.concatenate([seed, p0 + dp]))
     best = continuation_solve(residuals, seeds, lb, ub, wn)
     z = best.x
+    cost = float(best.cost)
     cap = {}
     if req.cap_finger:
-        query = set_z(z)
-        X_hang = hanging_pose(X_WO, witness_pair(query, ids1, obj_ids).p_W0,
-                              witness_pair(query, ids2, obj_ids).p_W0)
-        z, cap = _cap_posture(req, obj.length, X_WO, X_hang, z, set_z,
-                              finger_geometries(info, fc.body), obj_ids, other_ids, hand_ids,
-                              table_ids, other_clearance, lower[c_idx], upper[c_idx])
+        idsc = finger_geometries(info, fc.body)
+
+        def hang_of(zf):
+            query = set_z(zf)
+            return hanging_pose(X_WO, witness_pair(query, ids1, obj_ids).p_W0,
+                                witness_pair(query, ids2, obj_ids).p_W0)
+
+        z, _ = _cap_posture(req, obj.length, X_WO, hang_of(z), z, set_z, idsc, obj_ids,
+                            other_ids, hand_ids, table_ids, other_clearance, lower[c_idx],
+                            upper[c_idx])
+        cost = 0.5 * float(np.sum(residuals(z) ** 2))
+        X_hang = hang_of(z)
+        terms, w, off, touch = _cap_terms(req, obj.length, X_hang, z, set_z, idsc, obj_ids,
+                                          other_ids)
+        up = X_hang.rotation().col(2)
+        cap = dict(cap_distance=float(w.distance), cap_offset=float(np.linalg.norm(off)),
+                   cap_alignment=float(-w.n_W @ up),
+                   hang_tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))),
+                   cap_cost=0.5 * float(np.sum(terms ** 2)), cap_touch_clearance=touch)
     query = set_z(z)
     w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
     table_c = float(min_distance(query, hand_ids, table_ids))
     other_c = float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0
     pre = pregrasp_at(info, pctx, X_WO, hand_q(z))
     return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
-                        table_c, other_c, float(best.cost), **cap)
+                        table_c, other_c, cost, station=float(req.station), **cap)
+
+
+def _cap_terms(req, length: float, X_hang, zf, set_z, idsc, obj_ids, other_ids):
+    """The cap finger's residuals at the hanging tool ``X_hang`` (the hand at ``zf``): its pad
+    ``req.cap_hover`` from the tool, its witness point over the top's centre (across the
+    axis), its normal down the axis, every other hand link clear of the hanging tool by
+    ``cap_hover - 2 mm``, and by ``TOUCH_CLEARANCE`` of the tool raised ``cap_hover`` along
+    its axis (the finger come down on the cap: custom_a's finger 2 had its middle link on
+    the cap 1.1 mm before its pad got there); and its witness pair and offset (world,
+    across the axis).
+
+    The offset is the finger's witness point's, not the tool's: the tool's stops at the rim
+    of the cap's flat top (~5 mm) when the finger is further out, and a least-squares solve
+    then sees no gradient back toward the centre (wuji's index stayed 9.6 mm off)."""
+    top = X_hang.multiply([0.0, 0.0, length])
+    up = X_hang.rotation().col(2)
+    query = set_z(zf, X_hang)
+    w = witness_pair(query, idsc, obj_ids)
+    off = w.p_W1 - top
+    off = off - up * (off @ up)
+    hover_clear = min_distance(query, other_ids, obj_ids)
+    idsc_set = set(idsc)
+    below = [g for g in other_ids if g not in idsc_set]
+    X_touch = RigidTransform(X_hang.rotation(), X_hang.translation() + req.cap_hover * up)
+    touch_clear = min_distance(set_z(zf, X_touch), below, obj_ids) if below else 1.0
+    terms = np.array([100.0 * (w.distance - req.cap_hover), *(100.0 * off),
+                      3.0 * (w.n_W @ up + 1.0),
+                      100.0 * max(0.0, req.cap_hover - 0.002 - hover_clear),
+                      100.0 * max(0.0, TOUCH_CLEARANCE - touch_clear)])
+    return terms, w, off, float(touch_clear)
 
 
 def _cap_posture(req, length: float, X_WO, X_hang, z, set_z, idsc, obj_ids, other_ids,
                  hand_ids, table_ids, other_clearance: float, lo, hi):
-    """The cap finger's joints (appended to ``z``, the pinch's solution) and the cap figures:
-    its pad ``req.cap_hover`` over the centre of the top of the tool hanging from that pinch
-    (``X_hang``, :func:`hanging_pose`), facing it, every finger clear of the hanging tool by
-    nearly as much; clear of the lying tool and of the table at the pick. A 5^n grid over the
-    finger's joint box, then bounded least squares from its six best points."""
+    """The cap finger's joints for the pinch ``z`` (appended to it) and their least-squares
+    result: :func:`_cap_terms` at the tool hanging from that pinch (``X_hang``,
+    :func:`hanging_pose`), and at the pick every finger clear of the lying tool and of the
+    table. A 5^n grid over the finger's joint box, then bounded least squares from its six
+    best points."""
     from scipy.optimize import least_squares
 
-    top = X_hang.multiply([0.0, 0.0, length])
-    up = X_hang.rotation().col(2)
-
-    def at_cap(zc):
-        """The hanging tool's query, the cap finger's witness pair and its offset across the
-        tool's axis from the top's centre."""
-        query = set_z(np.concatenate([z, zc]), X_hang)
-        w = witness_pair(query, idsc, obj_ids)
-        off = w.p_W0 - top
-        return query, w, off - up * (off @ up)
-
     def terms(zc):
-        query = set_z(np.concatenate([z, zc]))
+        zf = np.concatenate([z, zc])
+        query = set_z(zf)
         pick = [100.0 * max(0.0, other_clearance - min_distance(query, other_ids, obj_ids)),
                 100.0 * max(0.0, req.table_clearance - min_distance(query, hand_ids,
                                                                      table_ids))]
-        query, w, off = at_cap(zc)
-        return np.array([100.0 * (w.distance - req.cap_hover), *(100.0 * off),
-                         3.0 * (w.n_W @ up + 1.0),
-                         100.0 * max(0.0, req.cap_hover - 0.002 - min_distance(query, other_ids,
-                                                                               obj_ids)),
-                         *pick])
+        return np.concatenate([_cap_terms(req, length, X_hang, zf, set_z, idsc, obj_ids,
+                                          other_ids)[0], pick])
 
     grid = np.stack(np.meshgrid(*[np.linspace(a, b, 5) for a, b in zip(lo, hi, strict=True)],
                                 indexing="ij"), -1).reshape(-1, len(lo))
@@ -273,11 +336,7 @@ def _cap_posture(req, length: float, X_WO, X_hang, z, set_z, idsc, obj_ids, othe
         r = least_squares(terms, grid[i], bounds=(lo, hi), diff_step=1e-4, max_nfev=200)
         if sol is None or r.cost < sol.cost:
             sol = r
-    _, w, off = at_cap(sol.x)
-    figures = dict(cap_distance=float(w.distance), cap_offset=float(np.linalg.norm(off)),
-                   cap_alignment=float(-w.n_W @ up),
-                   hang_tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))))
-    return np.concatenate([z, sol.x]), figures
+    return np.concatenate([z, sol.x]), sol
 
 
 def hanging_pose(X_WO: RigidTransform, p1_W: np.ndarray, p2_W: np.ndarray) -> RigidTransform:

@@ -641,7 +641,10 @@ class HomController(LeafSystem):
         on the object about ``z_O``, from the world x (or y) axis projected across ``z_O``; and
         ``circ_y_k``, ``circ_z_k``, the unit direction ``z_O x n`` (counter-clockwise about
         ``z_O``) in the finger's GCF tangent axes: a ``v_slide`` along it moves the finger
-        around the tool.
+        around the tool. Per free finger also ``axis_offset_{x,y,z}_k``, the vector from the
+        finger's own witness point across to the long axis (m) in its GCF ``L1`` axes (a
+        relative contact velocity along it brings the finger over the axis, e.g. over a
+        cap's centre), and ``axis_distance_k``, its length.
         """
         from hom.gcf import frame_from_normal
 
@@ -666,6 +669,12 @@ class HomController(LeafSystem):
                 t /= t_norm
             out[f"circ_y_{k}"] = float(t @ R[:, 1])
             out[f"circ_z_{k}"] = float(t @ R[:, 2])
+            if k in plan.free:
+                r1 = wk.p_W1 - o
+                to_axis = z * float(r1 @ z) - r1
+                out[f"axis_distance_{k}"] = float(np.linalg.norm(to_axis))
+                for i, c in enumerate("xyz"):
+                    out[f"axis_offset_{c}_{k}"] = float(to_axis @ R[:, i])
         return out
 
     # ------------------------------------------------------------------ the loop
