@@ -184,7 +184,8 @@ def cap_approach_steer(o: Observation, ph: Phase) -> Command:
     along its normal (``v_sep``) fast only near the axis (full speed within ``CENTRE_FULL``,
     ``CENTRE_SLOW`` of it from ``CENTRE_STOP`` on), so that it lands on the cap's flat top,
     not on its rim or the handle's side, whatever the pregrasp left it off the centre and
-    however far from the predicted hang the tool came to rest."""
+    however far from the predicted hang the tool came to rest. (It does not look at the
+    finger's other links: wuji's index, centred so, met the handle with its middle link.)"""
     off = np.array([o.extra.get(f"axis_offset_{c}_{PUSHER}", 0.0) for c in "xyz"])
     dist = float(o.extra.get(f"axis_distance_{PUSHER}", 0.0))
     v = CENTRE_GAIN * off

@@ -51,8 +51,10 @@ from hom.hands.pregrasp_scene import (
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "13"  # bump when the solver changes (cache key)
+VERSION = "15"  # bump when the solver changes (cache key)
 TOUCH_CLEARANCE = 0.002  # m, the cap finger's other links to the tool once its pad is on it
+TOUCH_WEIGHT = 100.0  # 1/m, its residual's weight (at 400 custom_b's best station moved to
+# 14 mm, where its turns stalled after two; custom_a still fell in the load)
 
 
 @dataclass(frozen=True)
@@ -306,7 +308,7 @@ def _cap_terms(req, length: float, X_hang, zf, set_z, idsc, obj_ids, other_ids):
     terms = np.array([100.0 * (w.distance - req.cap_hover), *(100.0 * off),
                       3.0 * (w.n_W @ up + 1.0),
                       100.0 * max(0.0, req.cap_hover - 0.002 - hover_clear),
-                      100.0 * max(0.0, TOUCH_CLEARANCE - touch_clear)])
+                      TOUCH_WEIGHT * max(0.0, TOUCH_CLEARANCE - touch_clear)])
     return terms, w, off, float(touch_clear)
 
 
