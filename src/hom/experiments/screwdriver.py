@@ -4,7 +4,8 @@ The screwdriver (:class:`hom.objects.screwdriver.ScrewdriverSpec`, non-convex: c
 convex parts for contact and GCFs, its own mesh for the geodesic tracer) lies on the table.
 The same weights and gains as the other experiments; every phase change is an event.
 
-* **pick**: fingers 1 and 3 close as a pinch (``v_sep``) near the cap end of the handle, at
+* **pick**: fingers 1 and 3 close as a pinch (``v_sep``) near the cap end of the handle (the
+  pregrasp's best of ``STATIONS_FROM_BACK``), at
   diametral places on a level line (the pregrasp's ``diametral`` and ``level`` terms; the
   tool lies on a rest high enough for the fingertips to reach its equator), and squeeze hard
   enough to immobilize the tool (``GRIP_DEPTH``); the palm lifts it clear of the table.
@@ -12,7 +13,8 @@ The same weights and gains as the other experiments; every phase change is an ev
   hangs from that pinch (the pregrasp's ``cap_finger``);
 * **load**: the pinch loosens (``w_spin`` zero: a revolute joint) until the tool swings about
   the pinch axis to within ``HANG_DEG`` of vertical under gravity, its cap rising under
-  finger 2; finger 2 comes down on the cap and, as a pusher (eq. 3), turns the tool with
+  finger 2; finger 2 comes down on the cap, centring itself over the tool's axis on the way
+  (:func:`cap_approach_steer`), and, as a pusher (eq. 3), turns the tool with
   ``s`` toward vertical while the palm turns it upright about the horizontal normal to the
   pinch axis; the pinch grips again and the palm, keeping the tool upright, moves down until
   the tip touches the table;
@@ -73,8 +75,8 @@ DIAMETRAL = 100.0  # the pregrasp's weight on the pinch contacts being diametral
 LEVEL = 200.0  # the pregrasp's weight on the pinch axis being level (1/m)
 STATION_FROM_BACK = 0.018  # m, pinch station from the cap top (at 40 mm the tool slipped out)
 # m, the stations (from the cap top) the pregrasp tries, keeping the best fit of pinch and cap
-# finger (at 18 mm custom_a's and orca_v2's cap fingers end ~5 mm off the top's centre, at
-# 14 mm 0.1 and 0.7 mm)
+# finger (custom_a's cap finger ends 4.5 mm off the top's centre at 18 mm, 0.6 mm at 14).
+# (From 12 to 20 mm every 2 mm, custom_b's best was 16 mm, where its turns stalled after two.)
 STATIONS_FROM_BACK = (0.014, 0.018)
 TURN_DEPTH = 0.016  # m, the pinch while turning (~4 N): less sideways push if not antipodal
 TURN_RATE = ANGULAR_STEP  # rad/s, the object body w_z reference while turning

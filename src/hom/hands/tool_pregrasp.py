@@ -19,8 +19,8 @@ the finger waits there through the pick and the swing, and comes down on the cap
 
 With ``stations``, the whole solve runs at each of those grasp stations and keeps the one of
 least total cost (the pinch's and the cap finger's): how well a hand's pinch and cap finger
-fit the tool changes by millimetres of station, and not alike on every hand (at 18 mm from
-the cap custom_a's cap finger ends 4.8 mm off the top's centre, at 14 mm 0.1 mm).
+fit the tool changes by millimetres of station, and not alike on every hand (custom_a's cap
+finger ends 4.5 mm off the top's centre at 18 mm from the cap, 0.6 mm at 14).
 
 A thin tool lying on a table cannot be pinched at its equator by fingertips wider than it is
 tall: the table term then lifts the contacts above the equator, and the antipodal term keeps
@@ -90,7 +90,8 @@ class ToolPregrasp:
     other_clearance: float
     cost: float
     cap_distance: float = float("nan")  # the cap finger to the hanging tool (m)
-    cap_offset: float = float("nan")  # its witness point from the top's centre, across (m)
+    cap_offset: float = float("nan")  # the finger's witness point from the top's centre,
+    # across the axis (m)
     cap_alignment: float = float("nan")  # its normal . -z of the hanging tool (1: straight down)
     hang_tilt: float = float("nan")  # the hanging tool's axis from vertical (rad): the pinch
     # axis's slope
@@ -288,7 +289,7 @@ def _cap_terms(req, length: float, X_hang, zf, set_z, idsc, obj_ids, other_ids):
     axis), its normal down the axis, every other hand link clear of the hanging tool by
     ``cap_hover - 2 mm``, and by ``TOUCH_CLEARANCE`` of the tool raised ``cap_hover`` along
     its axis (the finger come down on the cap: custom_a's finger 2 had its middle link on
-    the cap 1.1 mm before its pad got there); and its witness pair and offset (world,
+    the tool 1.1 mm before its pad got there); and its witness pair and offset (world,
     across the axis).
 
     The offset is the finger's witness point's, not the tool's: the tool's stops at the rim
