@@ -120,8 +120,8 @@ def custom_b_full(tmp_path_factory):
 @pytest.mark.slow
 def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
     """custom_b picks, loads and wields the tool (issue 8's checks; measured 0.09 deg, 1.0,
-    6 cycles, 150 deg): in the releases finger 2, on the cap's rounded rim, goes with the
-    freed tool instead of pushing along its contact normal."""
+    6 cycles, 150 deg): finger 2 centred on the cap as it comes down (1.0-1.9 mm from the
+    axis), and in the releases going with the freed tool."""
     res, _ = custom_b_full
     m = res.metrics
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
