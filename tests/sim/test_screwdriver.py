@@ -2,27 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RollPitchYaw
 
 from hom.commands import Timeline
 from hom.experiments import screwdriver as S
 from hom.hands.search import load_hand
-from hom.hands.tool_pregrasp import tool_pregrasp
 from hom.sim.runner import advance, build_run
 
 
 def _timeline(hand: str):
-    cfg = load_hand(hand)
-    sd = S.spec()
-    tp = tool_pregrasp(cfg, sd, S.request(sd))
-    X_OP = RigidTransform(RollPitchYaw(tp.pregrasp.palm_rpy), tp.pregrasp.palm_xyz)
-    R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
-    cfg = replace(cfg, pregrasp=tp.pregrasp)
-    return cfg, sd, S.timeline(cfg, sd, R_WP, station=tp.station)
+    cfg, sd, _, tl = S.prepare(load_hand(hand))
+    return cfg, sd, tl
 
 
 def test_wuji_picks_the_screwdriver_off_its_rest(hands_dir):

@@ -545,7 +545,10 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
 
 
 # ---------------------------------------------------------------------- run and metrics
-def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
+def prepare(config: HandConfig, hand_path=None):
+    """The tool on its rest, its (cached) pregrasp for ``config``, the config starting from
+    that pregrasp and the timeline for it (the pinch at the pregrasp's station): ``(cfg, sd,
+    tp, tl)``."""
     from pydrake.math import RigidTransform, RollPitchYaw
 
     sd = spec()
@@ -553,7 +556,11 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     X_OP = RigidTransform(RollPitchYaw(tp.pregrasp.palm_rpy), tp.pregrasp.palm_xyz)
     R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
     cfg = replace(config, pregrasp=tp.pregrasp)
-    tl = timeline(cfg, sd, R_WP, station=tp.station)
+    return cfg, sd, tp, timeline(cfg, sd, R_WP, station=tp.station)
+
+
+def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
+    cfg, sd, tp, tl = prepare(config, hand_path)
     ex = execute(NAME, cfg, tl, out, hand_path=hand_path, progress=progress,
                  snapshot_phases=SNAPSHOT_PHASES, obj=sd, observe_tool_axis=True)
     log = ex.log
