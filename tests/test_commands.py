@@ -53,6 +53,25 @@ def test_timeline_durations_and_events():
     assert tl.finished
 
 
+def test_timeline_abort_ends_the_run_only_from_its_phase_on():
+    a, b, c = Command(), Command(s=1.0), Command(s=2.0)
+    fallen = lambda o: o.object_height < 0.01  # noqa: E731
+    tl = Timeline([Phase("a", a, 0.5), Phase("b", b, 1.0), Phase("c", c, 1.0)],
+                  abort=fallen, abort_name="fallen", abort_from="b")
+
+    def low(tp):
+        return Observation(t=0.0, t_phase=tp, distances={1: 1.0}, in_contact={1: False},
+                           object_height=0.0)
+
+    assert tl.update(low, 0.2) is a and not tl.finished  # not watched in "a"
+    assert tl.update(low, 0.6) is b  # "b" starts, and the event holds in it
+    assert tl.finished and tl.aborted == (0.6, "b")
+    assert tl.update(lambda tp: _obs(tp), 2.0) is b  # no further phase once aborted
+    assert [n for _, n in tl.transitions] == ["a", "b"]
+    with pytest.raises(HomError, match="abort_from"):
+        Timeline([Phase("a", a, 0.5)], abort=fallen, abort_from="nope")
+
+
 def test_mark_flags_round_trip_and_to_mark_needs_hold():
     c = Command(fingers={1: FingerCommand("pinch", force=0.01, mark=True),
                          3: FingerCommand("hold", to_mark=True)})

@@ -154,13 +154,25 @@ class Phase:
 class Timeline:
     """Phases in order; :meth:`command` advances on their conditions and returns the command."""
 
-    def __init__(self, phases: list[Phase]):
+    def __init__(self, phases: list[Phase], abort: Condition | None = None,
+                 abort_name: str = "", abort_from: str | None = None):
+        """``abort``: an event that ends the run in whatever phase it holds (a tool that has
+        fallen: nothing the remaining phases do can matter), watched from the phase named
+        ``abort_from`` on (from the first by default); ``aborted`` then gives its time and
+        that phase's name."""
         if not phases:
             raise HomError("a timeline needs at least one phase")
         self.phases = phases
         self.index = 0
         self.t_start = 0.0
         self.transitions: list[tuple[float, str]] = [(0.0, phases[0].name)]
+        self.abort = abort
+        self.abort_name = abort_name
+        names = [p.name for p in phases]
+        if abort_from is not None and abort_from not in names:
+            raise HomError(f"abort_from names no phase of the timeline: {abort_from!r}")
+        self._abort_index = 0 if abort_from is None else names.index(abort_from)
+        self.aborted: tuple[float, str] | None = None
 
     @property
     def phase(self) -> Phase:
@@ -168,7 +180,9 @@ class Timeline:
 
     @property
     def finished(self) -> bool:
-        return self.index >= len(self.phases) - 1 and self._last_done
+        """The last phase is done, or the run was aborted."""
+        return self.aborted is not None or (self.index >= len(self.phases) - 1
+                                            and self._last_done)
 
     _last_done = False
 
@@ -176,6 +190,11 @@ class Timeline:
         """Advance through finished phases at time ``t``; return the current command."""
         while True:
             obs = obs_fn(t - self.t_start)
+            if (self.aborted is None and self.abort is not None
+                    and self.index >= self._abort_index and self.abort(obs)):
+                self.aborted = (t, self.phase.name)
+            if self.aborted is not None:
+                break
             if not self.phase.done(obs):
                 break
             if self.index == len(self.phases) - 1:

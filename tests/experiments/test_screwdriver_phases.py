@@ -345,3 +345,33 @@ def test_finger_2_goes_with_the_freed_tool_in_every_release():
         f2 = p.command.fingers[sd.PUSHER]
         assert f2 is sd.FOLLOW and f2.mode == "free" and f2.force > 0.0
         assert all(p.command.fingers[k] is sd.LET_GO for k in sd.PAIR)
+
+
+def test_the_run_stops_once_the_tool_has_fallen_but_not_while_it_lies_in_the_pick():
+    from hom.experiments import screwdriver as sd
+    from hom.hands.search import load_hand
+    from hom.objects.screwdriver import ScrewdriverSpec
+
+    tl = sd.timeline(load_hand("custom_a"), ScrewdriverSpec(), np.eye(3))
+    lying = np.eye(4)
+    lying[:3, :3] = rotation_from_rpy((np.pi / 2, 0.0, 0.0))  # as it lies on the rest, lifted
+
+    def obs(tp, X=lying):
+        return Observation(t=0.0, t_phase=tp, distances={1: 0.0, 2: 0.05, 3: 0.0},
+                           in_contact={1: True, 2: False, 3: True}, object_height=0.05,
+                           object_pose=X, palm_pose=np.eye(4))
+
+    t, seen = 0.0, []
+    while not tl.finished and t < 60.0:  # lying in the timed pick phases is no fall
+        t += 0.05
+        tl.update(obs, t)
+        seen.append(tl.phase.name)
+    assert tl.aborted is not None and tl.aborted[1] == "approach_2"
+    assert seen[-1] == "approach_2" and "swing" in seen and seen.count("approach_2") == 1
+    upright = np.eye(4)
+    tl2 = sd.timeline(load_hand("custom_a"), ScrewdriverSpec(), np.eye(3))
+    for i in range(400):  # upright, the run goes on through the approach
+        X = upright if i > 200 else lying
+        tl2.update(lambda tp, X=X: obs(tp, X), 0.05 * (i + 1))
+    names = [p.name for p in tl2.phases]
+    assert tl2.aborted is None and tl2.index > names.index("approach_2")

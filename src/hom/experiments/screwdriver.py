@@ -94,6 +94,9 @@ REGRIP_S = 0.5  # s, the pinch tightening once the tool is upright
 HANG_DEG = 8.0  # the swing ends this near vertical: finger 2 then comes down on the cap
 CAP_WAIT = 0.008  # m, finger 2's pad over where the cap's top will be once the tool hangs
 TIP_CONTACT = 0.0008  # m, tip height that counts as touching the table
+# deg: from the approach of finger 2 on, a tool this far from vertical has fallen and the run
+# stops there (the rest of a run that fell in its first release took half its wall time)
+FALLEN_DEG = 60.0
 SNAPSHOT_PHASES = ("settle", "lift", "swing", "align", "cap_press", "descend", "turn_1",
                    "retract_1", "turn_2", "turn_4")
 
@@ -433,7 +436,9 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
     wield = regrasp_phases("0", to_mark=False)
     for i in range(1, CYCLES + 1):
         wield += wield_cycle(str(i), last=i == CYCLES)
-    return Timeline(phases + wield)
+    fallen = lambda o: tilt(o) > np.deg2rad(FALLEN_DEG)  # noqa: E731
+    return Timeline(phases + wield, abort=fallen, abort_from="approach_2",
+                    abort_name=f"the tool fell (more than {FALLEN_DEG:g} deg from vertical)")
 
 
 def wield_cycle(tag: str, last: bool) -> list[Phase]:
@@ -669,9 +674,15 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
     timed_out = timed_out_phases(tl)
     if timed_out:
         notes.append("phases ended on their time limit: " + ", ".join(timed_out))
+    if tl.aborted is not None:
+        t_ab, where = tl.aborted
+        notes.append(f"the run stopped at {t_ab:.2f} s in {where}: {tl.abort_name}")
+    m["stopped"] = None if tl.aborted is None else {"t": round(tl.aborted[0], 3),
+                                                   "phase": tl.aborted[1]}
     ok = bool(m["picked"] and m["loaded_tilt_deg"] is not None and m["loaded_tilt_deg"] <= 10
               and m["tip_on_table"] >= 0.9 and m["turn_cycles"] >= 3 and m["turned_deg"] >= 90
-              and not m["dropped"] and (tl.finished or names[-1] == "hold"))
+              and not m["dropped"] and tl.aborted is None
+              and (tl.finished or names[-1] == "hold"))
     return m, ok, notes
 
 
