@@ -375,3 +375,26 @@ def test_the_run_stops_once_the_tool_has_fallen_but_not_while_it_lies_in_the_pic
         tl2.update(lambda tp, X=X: obs(tp, X), 0.05 * (i + 1))
     names = [p.name for p in tl2.phases]
     assert tl2.aborted is None and tl2.index > names.index("approach_2")
+
+
+def test_the_palm_turn_twist_turns_the_hand_about_the_pinch_axis():
+    """The palm body twist of a turn about the pinch axis: the point of the axis stays still
+    (its velocity in the palm, v + w x c, is zero), the hand turns at the rate about it, and
+    integrated for a quarter turn it takes the palm where a rotation about that line does."""
+    from hom.experiments.screwdriver import palm_turn_twist
+
+    a = np.array([0.0, 0.6, 0.8])
+    c = np.array([0.02, -0.01, 0.09])
+    V = palm_turn_twist(a, c, 0.35)
+    assert np.allclose(V[:3], 0.35 * a)
+    assert np.allclose(V[3:] + np.cross(V[:3], c), 0.0, atol=1e-15)
+    # Integrate the body twist (palm pose in the world starts at identity) over pi/2 / 0.35 s.
+    R, p = np.eye(3), np.zeros(3)
+    n = 4000
+    dt = (np.pi / 2) / 0.35 / n
+    for _ in range(n):
+        p = p + R @ V[3:] * dt
+        R = R @ exp_so3(V[:3] * dt)
+    Ra = exp_so3(a * np.pi / 2)
+    assert np.allclose(R, Ra, atol=1e-9)
+    assert np.allclose(p, c - Ra @ c, atol=2e-5)

@@ -14,8 +14,10 @@ from hom.hands.tool_pregrasp import (
     ToolPinchRequest,
     cache_key,
     hanging_pose,
+    inside_limits,
     solve_tool_pregrasp,
     tool_pregrasp,
+    turned_about,
 )
 
 
@@ -83,6 +85,58 @@ def test_the_touch_term_keeps_the_cap_fingers_other_links_off_the_tool(solved, m
     assert res.cap_touch_clearance > without.cap_touch_clearance + 0.001
 
 
+def _cap_finger_in_turned_scene(cfg, sd, res, angle):
+    """Finger 2's distance to the hanging tool and its witness point's offset from the top's
+    centre (m), in a scene of its own: the hand at the pregrasp, turned in the world by
+    ``angle`` about the pinch axis, the tool hanging from the pinch (not turned)."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.systems.framework import DiagramBuilder
+
+    from hom.sim.queries import witness_pair
+    from hom.sim.scene import build_scene, finger_geometries, set_initial_state
+
+    X_WO = sd.rest_pose(0.0)
+    X_WP = X_WO.multiply(RigidTransform(RollPitchYaw(res.pregrasp.palm_rpy),
+                                        res.pregrasp.palm_xyz))
+    a = X_WP.rotation().multiply(np.array(res.pinch_axis_P))
+    c = X_WP.multiply(np.array(res.pinch_centre_P))
+    X_hang = hanging_pose(X_WO, c - 0.005 * a, c + 0.005 * a)
+    builder = DiagramBuilder()
+    info = build_scene(builder, cfg, turned_about(X_WP, a, c, angle), sd)
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    set_initial_state(info, ctx, res.pregrasp.joints)
+    info.plant.SetFreeBodyPose(info.plant.GetMyMutableContextFromRoot(ctx), info.object_body,
+                               X_hang)
+    query = info.scene_graph.get_query_output_port().Eval(
+        info.scene_graph.GetMyContextFromRoot(ctx))
+    w = witness_pair(query, finger_geometries(info, cfg.fingers[1].body), info.object_ids)
+    up = X_hang.rotation().col(2)
+    off = w.p_W1 - X_hang.multiply([0.0, 0.0, sd.length])
+    return float(w.distance), float(np.linalg.norm(off - up * (off @ up)))
+
+
+def test_the_palm_turn_is_the_hands_turn_about_the_pinch_axis(solved):
+    """The pregrasp's palm turn, done in a scene of its own (the hand turned about the pinch
+    axis in the world, the tool hanging), leaves the cap finger where the solve saw it (there
+    the tool turned back about the axis, the hand still); the opposite turn does not. Where
+    no turn is allowed, none is made, and the turn is kept only for a better fit."""
+    from dataclasses import replace
+
+    cfg, sd, res = solved
+    req = request(sd)
+    assert req.cap_palm_turn > 0 and 0 < abs(res.palm_turn) <= req.cap_palm_turn + 1e-9
+    d, off = _cap_finger_in_turned_scene(cfg, sd, res, res.palm_turn)
+    assert d == pytest.approx(res.cap_distance, abs=5e-4)
+    assert off == pytest.approx(res.cap_offset, abs=5e-4)
+    d_wrong, off_wrong = _cap_finger_in_turned_scene(cfg, sd, res, -res.palm_turn)
+    assert abs(d_wrong - d) + abs(off_wrong - off) > 0.002
+    still = solve_tool_pregrasp(cfg, sd, replace(req, station=res.station, stations=(),
+                                                 cap_palm_turn=0.0))
+    assert still.palm_turn == 0.0
+    assert still.cap_cost > res.cap_cost
+
+
 def test_hanging_pose_turns_the_tool_up_about_the_pinch_axis():
     """A tool lying along world x, pinched across y at x = 0.1: it hangs with z_O up, the
     contacts (the axis of the turn) fixed, its origin (the blade) below them."""
@@ -98,6 +152,29 @@ def test_hanging_pose_turns_the_tool_up_about_the_pinch_axis():
     X = hanging_pose(X_WO, p1 - 0.006 * a, p1 + 0.006 * a)
     z = X.rotation().col(2)
     assert abs(z @ a) < 1e-12 and np.isclose(z[2], np.cos(0.1745))
+
+
+def test_turned_about_a_line_keeps_the_line_and_turns_the_rest():
+    """A quarter turn about the vertical line through (1, 0, 0): a pose at the origin goes to
+    (1, -1, 0) with its x along world y; a pose on the line only turns."""
+    from pydrake.math import RigidTransform
+
+    X = turned_about(RigidTransform(), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
+                     np.pi / 2)
+    assert np.allclose(X.translation(), [1.0, -1.0, 0.0], atol=1e-12)
+    assert np.allclose(X.rotation().col(0), [0.0, 1.0, 0.0], atol=1e-12)
+    on = turned_about(RigidTransform([1.0, 0.0, 0.3]), np.array([0.0, 0.0, 1.0]),
+                      np.array([1.0, 0.0, 0.0]), 0.7)
+    assert np.allclose(on.translation(), [1.0, 0.0, 0.3], atol=1e-12)
+    back = turned_about(X, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), -np.pi / 2)
+    assert np.allclose(back.GetAsMatrix4(), np.eye(4), atol=1e-12)
+
+
+def test_inside_limits_keeps_a_margin_or_the_middle_third():
+    lo, hi = inside_limits(np.array([-0.4, 0.0]), np.array([1.8, 0.3]), 0.2)
+    assert np.allclose(lo, [-0.2, 0.1]) and np.allclose(hi, [1.6, 0.2])
+    lo0, hi0 = inside_limits(np.array([-0.4]), np.array([1.8]), 0.0)
+    assert np.allclose(lo0, [-0.4]) and np.allclose(hi0, [1.8])
 
 
 def test_cached_by_content(solved):

@@ -314,12 +314,14 @@ def test_a_settling_finger_takes_its_measured_joints_as_its_reference(tmp_path, 
     assert error(first["settled"]) < 1e-9
 
 
-def test_a_pusher_under_a_force_command_comes_down_until_contact(run, monkeypatch):
-    """Out of contact, a pusher commanded a force approaches along its normal at
+@pytest.mark.parametrize("mode", ["pusher", "free"])
+def test_a_pusher_under_a_force_command_comes_down_until_contact(run, monkeypatch, mode):
+    """Out of contact, a pusher (or a free finger, as the screwdriver's finger 2 going with
+    the freed tool) commanded a force approaches along its normal at
     ``pusher_approach_speed`` (past the anti-windup clamp), under its position loop: its
     joint reference is not released, and the planned joint velocities move it."""
     c, cctx, ds, x = _frozen(run)
-    cmd = Command(fingers={2: FingerCommand("pusher", force=0.006)})
+    cmd = Command(fingers={2: FingerCommand(mode, force=0.006)})
     monkeypatch.setattr(c.timeline, "update", lambda obs_fn, t: cmd)
     xd_before = ds.get_vector(0).value().copy()
     c._update(cctx, ds)

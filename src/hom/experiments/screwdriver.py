@@ -78,6 +78,12 @@ STATION_FROM_BACK = 0.018  # m, pinch station from the cap top (at 40 mm the too
 # finger (custom_a's cap finger ends 4.5 mm off the top's centre at 18 mm, 0.6 mm at 14).
 # (From 12 to 20 mm every 2 mm, custom_b's best was 16 mm, where its turns stalled after two.)
 STATIONS_FROM_BACK = (0.014, 0.018)
+CAP_JOINT_MARGIN = 0.0  # rad, finger 2's waiting joints inside their limits
+# rad, at most this turn of the palm about the pinch axis once the tool hangs (the pregrasp's
+# palm_turn: where finger 2 reaches over the cap depends on it; custom_b's pad ends 0.04 mm
+# from the top's centre with a 34 deg turn, 3.8 mm without), at PALM_TURN_RATE (rad/s)
+CAP_PALM_TURN = 0.6
+PALM_TURN_RATE = 0.35
 TURN_DEPTH = 0.016  # m, the pinch while turning (~4 N): less sideways push if not antipodal
 TURN_RATE = ANGULAR_STEP  # rad/s, the object body w_z reference while turning
 UPRIGHT_GAIN = 1.0  # 1/s, the turn's correction of the tool's tilt
@@ -110,7 +116,8 @@ def spec() -> OnRest:
 def request(sd) -> ToolPinchRequest:
     return ToolPinchRequest(pair=PAIR, station=sd.length - STATION_FROM_BACK,
                             diametral=DIAMETRAL, level=LEVEL, cap_finger=PUSHER, cap_hover=CAP_WAIT,
-                            stations=tuple(sd.length - d for d in STATIONS_FROM_BACK))
+                            stations=tuple(sd.length - d for d in STATIONS_FROM_BACK),
+                            cap_joint_margin=CAP_JOINT_MARGIN, cap_palm_turn=CAP_PALM_TURN)
 
 
 # ---------------------------------------------------------------------- observations
@@ -384,10 +391,20 @@ def _wrapped(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
+def palm_turn_twist(axis_P, centre_P, rate: float) -> np.ndarray:
+    """The palm body twist that turns the hand at ``rate`` (rad/s) about the pinch axis (unit
+    ``axis_P`` through ``centre_P``, palm frame): the tool, hanging loose in the pinch, stays
+    where it hangs while the hand turns about it."""
+    a, c = np.asarray(axis_P, float), np.asarray(centre_P, float)
+    return np.concatenate([rate * a, rate * cross3(c, a)])
+
+
 def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
-             station: float | None = None) -> Timeline:
+             station: float | None = None, palm_turn=None) -> Timeline:
     """The phases; ``station``: the pinch's along the tool (m, object z; by default
-    :func:`request`'s), from which the lift clears the table."""
+    :func:`request`'s), from which the lift clears the table; ``palm_turn``: ``(angle,
+    axis_P, centre_P)``, the pregrasp's turn of the palm about the pinch axis once the tool
+    hangs (none if None or 0)."""
     station = request(sd).station if station is None else station
     lift_h = station + LIFT_MARGIN
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
@@ -412,6 +429,15 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
         Steered("swing", _cmd(_pinch(GRIP_DEPTH, zero=("spin",))), 3 * LOOSEN_S + 1.0,
                 until=hang,
                 until_name=f"hanging within {HANG_DEG} deg of vertical", steer=loosen_steer),
+    ]
+    if palm_turn is not None and abs(palm_turn[0]) > 1e-3:
+        angle, axis_P, centre_P = palm_turn
+        rate = float(np.sign(angle)) * PALM_TURN_RATE
+        phases.append(Phase("palm_turn", _cmd(_pinch(LOOSEST_DEPTH, zero=("spin",)),
+                                              palm_twist=palm_turn_twist(axis_P, centre_P,
+                                                                         rate)),
+                            abs(angle) / PALM_TURN_RATE))
+    phases += [
         Steered("approach_2", _cmd(_pinch(LOOSE_DEPTH, zero=("spin",)),
                                    FingerCommand("free", v_ref=_v(sep=LINEAR_STEP))), 3.0,
                 until=near2, until_name="finger 2 near", steer=cap_approach_steer),
@@ -561,7 +587,8 @@ def prepare(config: HandConfig, hand_path=None):
     X_OP = RigidTransform(RollPitchYaw(tp.pregrasp.palm_rpy), tp.pregrasp.palm_xyz)
     R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
     cfg = replace(config, pregrasp=tp.pregrasp)
-    return cfg, sd, tp, timeline(cfg, sd, R_WP, station=tp.station)
+    return cfg, sd, tp, timeline(cfg, sd, R_WP, station=tp.station,
+                                 palm_turn=(tp.palm_turn, tp.pinch_axis_P, tp.pinch_centre_P))
 
 
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
@@ -578,7 +605,8 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                            "cap_offset_mm": round(tp.cap_offset * 1e3, 2),
                            "cap_alignment": round(tp.cap_alignment, 3),
                            "cap_touch_clearance_mm": round(tp.cap_touch_clearance * 1e3, 2),
-                           "station_from_cap_mm": round((sd.length - tp.station) * 1e3, 2)}
+                           "station_from_cap_mm": round((sd.length - tp.station) * 1e3, 2),
+                           "palm_turn_deg": round(float(np.degrees(tp.palm_turn)), 2)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in ex.run.controller.timeline.transitions]
     metrics["phases"] = phase_summary(log)
     metrics["build_s"] = round(ex.build_s, 2)

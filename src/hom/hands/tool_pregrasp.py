@@ -51,7 +51,7 @@ from hom.hands.pregrasp_scene import (
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "15"  # bump when the solver changes (cache key)
+VERSION = "16"  # bump when the solver changes (cache key)
 TOUCH_CLEARANCE = 0.002  # m, the cap finger's other links to the tool once its pad is on it
 TOUCH_WEIGHT = 100.0  # 1/m, its residual's weight (at 400 custom_b's best station moved to
 # 14 mm, where its turns stalled after two; custom_a still fell in the load)
@@ -79,6 +79,15 @@ class ToolPinchRequest:
     # Candidate stations (m along object z); empty: ``station`` alone. The solve keeps the
     # candidate of least total cost (:attr:`ToolPregrasp.cost` + :attr:`ToolPregrasp.cap_cost`).
     stations: tuple[float, ...] = ()
+    # rad: the cap finger's joints stay this far inside their limits (a finger that waits
+    # with a joint at its limit cannot come down or across: orca_v2's finger 2, its
+    # proximal flexion at 1.75 of 1.75 rad, did not move across in slide_z and landed on
+    # the cap's rim)
+    cap_joint_margin: float = 0.0
+    # rad: at most this turn of the palm about the pinch axis once the tool hangs (the tool
+    # keeps hanging, the hand turns about it), solved with the cap finger's joints: where a
+    # finger reaches over the cap depends on that angle (0: no turn)
+    cap_palm_turn: float = 0.0
 
 
 @dataclass
@@ -100,6 +109,12 @@ class ToolPregrasp:
     # cap (m; :data:`TOUCH_CLEARANCE` asked)
     cap_touch_clearance: float = float("nan")
     station: float = float("nan")  # the grasp station solved for (m along object z)
+    # The palm's turn (rad) about the pinch axis once the tool hangs (``cap_palm_turn``), and
+    # that axis (unit, finger 1's contact to the other's) and a point on it (the contacts'
+    # midpoint, m), in the palm frame at the pregrasp.
+    palm_turn: float = 0.0
+    pinch_axis_P: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    pinch_centre_P: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def total_cost(self) -> float:
@@ -254,33 +269,39 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     z = best.x
     cost = float(best.cost)
     cap = {}
+    query = set_z(z)
+    p1, p2 = (witness_pair(query, ids, obj_ids).p_W0 for ids in (ids1, ids2))
+    axis_pinch = (p2 - p1) / np.linalg.norm(p2 - p1)
+    centre = 0.5 * (p1 + p2)
     if req.cap_finger:
         idsc = finger_geometries(info, fc.body)
-
-        def hang_of(zf):
-            query = set_z(zf)
-            return hanging_pose(X_WO, witness_pair(query, ids1, obj_ids).p_W0,
-                                witness_pair(query, ids2, obj_ids).p_W0)
-
-        z, _ = _cap_posture(req, obj.length, X_WO, hang_of(z), z, set_z, idsc, obj_ids,
-                            other_ids, hand_ids, table_ids, other_clearance, lower[c_idx],
-                            upper[c_idx])
+        X_hang0 = hanging_pose(X_WO, p1, p2)
+        lo_c, hi_c = inside_limits(lower[c_idx], upper[c_idx], req.cap_joint_margin)
+        z, turn = _cap_posture(req, obj.length, X_hang0, axis_pinch, centre, z, set_z, idsc,
+                               obj_ids, other_ids, hand_ids, table_ids, other_clearance, lo_c,
+                               hi_c)
         cost = 0.5 * float(np.sum(residuals(z) ** 2))
-        X_hang = hang_of(z)
+        X_hang = turned_about(X_hang0, axis_pinch, centre, -turn)
         terms, w, off, touch = _cap_terms(req, obj.length, X_hang, z, set_z, idsc, obj_ids,
                                           other_ids)
-        up = X_hang.rotation().col(2)
+        up = X_hang0.rotation().col(2)
         cap = dict(cap_distance=float(w.distance), cap_offset=float(np.linalg.norm(off)),
-                   cap_alignment=float(-w.n_W @ up),
+                   cap_alignment=float(-w.n_W @ X_hang.rotation().col(2)),
                    hang_tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))),
-                   cap_cost=0.5 * float(np.sum(terms ** 2)), cap_touch_clearance=touch)
+                   cap_cost=0.5 * float(np.sum(terms ** 2)) + 0.5 * (TURN_WEIGHT * turn) ** 2,
+                   cap_touch_clearance=touch, palm_turn=float(turn))
     query = set_z(z)
     w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
     table_c = float(min_distance(query, hand_ids, table_ids))
     other_c = float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0
     pre = pregrasp_at(info, pctx, X_WO, hand_q(z))
+    X_PW = plant.EvalBodyPoseInWorld(pctx, info.palm_body).inverse()
+    axis_P = X_PW.rotation().multiply(axis_pinch)
+    centre_P = X_PW.multiply(centre)
     return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
-                        table_c, other_c, cost, station=float(req.station), **cap)
+                        table_c, other_c, cost, station=float(req.station),
+                        pinch_axis_P=tuple(float(v) for v in axis_P),
+                        pinch_centre_P=tuple(float(v) for v in centre_P), **cap)
 
 
 def _cap_terms(req, length: float, X_hang, zf, set_z, idsc, obj_ids, other_ids):
@@ -313,33 +334,67 @@ def _cap_terms(req, length: float, X_hang, zf, set_z, idsc, obj_ids, other_ids):
     return terms, w, off, float(touch_clear)
 
 
-def _cap_posture(req, length: float, X_WO, X_hang, z, set_z, idsc, obj_ids, other_ids,
-                 hand_ids, table_ids, other_clearance: float, lo, hi):
-    """The cap finger's joints for the pinch ``z`` (appended to it) and their least-squares
-    result: :func:`_cap_terms` at the tool hanging from that pinch (``X_hang``,
-    :func:`hanging_pose`), and at the pick every finger clear of the lying tool and of the
-    table. A 5^n grid over the finger's joint box, then bounded least squares from its six
-    best points."""
+TURN_WEIGHT = 0.1  # 1/rad, the palm's turn about the pinch axis (none unless it helps)
+
+
+def _cap_posture(req, length: float, X_hang0, axis_W, centre_W, z, set_z, idsc, obj_ids,
+                 other_ids, hand_ids, table_ids, other_clearance: float, lo, hi):
+    """The cap finger's joints for the pinch ``z`` (appended to it) and the palm's turn about
+    the pinch axis (rad, within ``req.cap_palm_turn``): the least squares of
+    :func:`_cap_terms` at the tool hanging from that pinch (``X_hang0``,
+    :func:`hanging_pose`) as the turned hand sees it (turned back about the axis
+    ``axis_W`` through ``centre_W``), a small cost on the turn, and at the pick every finger
+    clear of the lying tool and of the table. A 5^n grid over the finger's joint box (times
+    five turns), then bounded least squares from its six best points."""
     from scipy.optimize import least_squares
 
-    def terms(zc):
-        zf = np.concatenate([z, zc])
+    n = len(lo)
+    turns = np.linspace(-req.cap_palm_turn, req.cap_palm_turn, 5) if req.cap_palm_turn > 0 \
+        else np.zeros(1)
+
+    def terms(x):
+        zf = np.concatenate([z, x[:n]])
+        turn = float(x[n]) if len(x) > n else 0.0
+        X_hang = turned_about(X_hang0, axis_W, centre_W, -turn)
         query = set_z(zf)
         pick = [100.0 * max(0.0, other_clearance - min_distance(query, other_ids, obj_ids)),
                 100.0 * max(0.0, req.table_clearance - min_distance(query, hand_ids,
                                                                      table_ids))]
         return np.concatenate([_cap_terms(req, length, X_hang, zf, set_z, idsc, obj_ids,
-                                          other_ids)[0], pick])
+                                          other_ids)[0], pick, [TURN_WEIGHT * turn]])
 
-    grid = np.stack(np.meshgrid(*[np.linspace(a, b, 5) for a, b in zip(lo, hi, strict=True)],
-                                indexing="ij"), -1).reshape(-1, len(lo))
+    axes = [np.linspace(a, b, 5) for a, b in zip(lo, hi, strict=True)]
+    if req.cap_palm_turn > 0:
+        axes.append(turns)
+        lo = np.append(lo, -req.cap_palm_turn)
+        hi = np.append(hi, req.cap_palm_turn)
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
     costs = [float(np.sum(terms(g) ** 2)) for g in grid]
     sol = None
     for i in np.argsort(costs)[:6]:
         r = least_squares(terms, grid[i], bounds=(lo, hi), diff_step=1e-4, max_nfev=200)
         if sol is None or r.cost < sol.cost:
             sol = r
-    return np.concatenate([z, sol.x]), sol
+    turn = float(sol.x[n]) if len(sol.x) > n else 0.0
+    return np.concatenate([z, sol.x[:n]]), turn
+
+
+def turned_about(X: RigidTransform, axis_W: np.ndarray, point_W: np.ndarray,
+                 angle: float) -> RigidTransform:
+    """``X`` turned by ``angle`` (rad, right-handed) about the line through ``point_W`` along
+    the unit ``axis_W`` (world)."""
+    R = RotationMatrix(AngleAxis(float(angle), np.asarray(axis_W, float)))
+    c = np.asarray(point_W, float)
+    return RigidTransform(R, c - R.multiply(c)).multiply(X)
+
+
+def inside_limits(lo: np.ndarray, hi: np.ndarray, margin: float) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+    """Joint bounds ``margin`` (rad) inside ``[lo, hi]``; a joint whose range is narrower than
+    three margins keeps its middle third."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    m = np.minimum(margin, (hi - lo) / 3.0)
+    return lo + m, hi - m
 
 
 def hanging_pose(X_WO: RigidTransform, p1_W: np.ndarray, p2_W: np.ndarray) -> RigidTransform:
@@ -377,6 +432,8 @@ def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = No
         d = json.loads(path.read_text())
         p = d["pregrasp"]
         return ToolPregrasp(**{**d, "distances": tuple(d["distances"]),
+                               "pinch_axis_P": tuple(d["pinch_axis_P"]),
+                               "pinch_centre_P": tuple(d["pinch_centre_P"]),
                                "pregrasp": Pregrasp(p["joints"], tuple(p["palm_xyz"]),
                                                     tuple(p["palm_rpy"]))})
     res = solve_tool_pregrasp(config, obj, req, hand_path)
@@ -385,5 +442,5 @@ def tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | None = No
     return res
 
 
-__all__ = ["ToolPinchRequest", "ToolPregrasp", "cache_key", "hanging_pose", "solve_tool_pregrasp",
-           "tool_pregrasp"]
+__all__ = ["ToolPinchRequest", "ToolPregrasp", "cache_key", "hanging_pose", "inside_limits",
+           "solve_tool_pregrasp", "tool_pregrasp", "turned_about"]

@@ -799,10 +799,13 @@ class HomController(LeafSystem):
             v_ref = fc.v_ref.copy()
             if fc.mode == "pinch" and v_sep_shared is not None:
                 v_ref[SEP] = v_sep_shared
-            if fc.force > 0.0 and fc.mode == "pusher" and not in_contact:
-                # A pusher under a force command comes down on the object (past the
-                # anti-windup clamp: the impedance takes the normal over at the contact).
-                # (The same for pinching fingers dropped wuji's tool in a release.)
+            if fc.force > 0.0 and fc.mode in ("pusher", "free") and not in_contact:
+                # A pusher, or a free finger, under a force command comes down on the object
+                # (past the anti-windup clamp: the impedance takes the normal over at the
+                # contact; out of contact the position loop holds the finger against the
+                # impedance force: orca_v2's finger 2, off the cap by 0.5 mm in a retract,
+                # stayed there). (The same for pinching fingers dropped wuji's tool in a
+                # release.)
                 v_ref[SEP] = self.gains.pusher_approach_speed
             elif fc.force > 0.0:
                 # Under a force command the normal direction belongs to the impedance
