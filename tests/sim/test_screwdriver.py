@@ -39,9 +39,11 @@ def test_wuji_picks_the_screwdriver_off_its_rest(hands_dir):
     assert np.isfinite(end.q).all()
 
 
-WUJI_FALLS = ("wuji's index cannot get over the cap (its pad 5.5-7.7 mm off the top's centre at "
-              "every station); centred in the approach, its middle link meets the handle and "
-              "the tool falls in touch_2 (measured)")
+WUJI_FALLS = ("wuji's index reaches over the cap only with the palm turned 34 deg about the pinch "
+              "axis (its pad then 3.1 mm off the top's centre); as it comes down, its middle "
+              "link sinks 0.2-1.8 mm into the handle's top, the hanging tool tilts from 7 to "
+              "34-39 deg in approach_2 and falls in touch_2, with or without the centring "
+              "(measured)")
 
 
 @pytest.fixture(scope="module")
@@ -86,9 +88,10 @@ def custom_a_full(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="custom_a's finger 2 stops ~1.1 mm over the cap, its middle link on "
-                   "the handle, and the tool falls out of the loose pinch in touch_2 "
-                   "(measured)", strict=False)
+@pytest.mark.xfail(reason="custom_a's finger 2 comes down with its middle link on the handle's "
+                   "top (1 mm into it in touch_2, its pad 1 mm over the cap) and the tool falls "
+                   "out of the loose pinch in touch_2 (13-17 deg, then past 60; measured with "
+                   "the touch term at 100 and 400)", strict=False)
 def test_custom_a_screwdriver_meets_the_issue_checks(custom_a_full):
     """custom_a picks, loads and wields the tool (issue 8's checks), finger 2 pressing the
     cap whenever fingers 1 and 3 have let go."""
@@ -110,9 +113,10 @@ def custom_b_full(tmp_path_factory):
 
 @pytest.mark.slow
 def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
-    """custom_b picks, loads and wields the tool (issue 8's checks; measured 0.09 deg, 1.0,
-    6 cycles, 150 deg): finger 2 centred on the cap as it comes down (1.0-1.9 mm from the
-    axis), and in the releases going with the freed tool."""
+    """custom_b picks, loads and wields the tool (issue 8's checks; measured 0.05 deg, 1.0,
+    6 cycles, 149.8 deg): the palm turned 34 deg about the pinch axis once the tool hangs,
+    finger 2 lands on the cap's flat top (3.3-3.6 mm from the axis) and in the releases
+    goes with the freed tool."""
     res, _ = custom_b_full
     m = res.metrics
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m

@@ -46,7 +46,11 @@ def test_page_shows_the_slider_set(tmp_path: Path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "hom.cli", "teleop", "--hand", "custom_a", "--duration", "600",
          "--realtime-rate", "0.05", "--record", str(record)],  # slow: leave the CPU to chromium
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        # As in a terminal: a test run started in the background (`make test &`) has SIGINT
+        # ignored, the child inherits that and Python then never raises KeyboardInterrupt (the
+        # Ctrl-C below did nothing for 60 s and the test failed).
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         url, deadline = None, time.time() + 90
         while url is None and time.time() < deadline:

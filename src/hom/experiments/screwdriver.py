@@ -13,7 +13,9 @@ The same weights and gains as the other experiments; every phase change is an ev
   hangs from that pinch (the pregrasp's ``cap_finger``);
 * **load**: the pinch loosens (``w_spin`` zero: a revolute joint) until the tool swings about
   the pinch axis to within ``HANG_DEG`` of vertical under gravity, its cap rising under
-  finger 2; finger 2 comes down on the cap, centring itself over the tool's axis on the way
+  finger 2; the palm turns about the pinch axis by the pregrasp's ``palm_turn`` (the
+  loose tool keeps hanging; :func:`palm_turn_twist`); finger 2 comes down on the cap,
+  centring itself over the tool's axis on the way
   (:func:`cap_approach_steer`), and, as a pusher (eq. 3), turns the tool with
   ``s`` toward vertical while the palm turns it upright about the horizontal normal to the
   pinch axis; the pinch grips again and the palm, keeping the tool upright, moves down until
@@ -27,6 +29,9 @@ The same weights and gains as the other experiments; every phase change is an ev
   joint space to their pose when that turn started (:data:`TO_MARK`), close and pinch
   again, and turn again: ``CYCLES`` turns. Between a turn and the release the palm, the
   tool still gripped, sets it upright about its tip (:func:`upright_about_tip_twist`).
+
+From finger 2's approach on, a tool more than ``FALLEN_DEG`` from vertical has fallen: the
+run stops there (``Timeline.abort``).
 """
 
 from __future__ import annotations

@@ -15,7 +15,12 @@ finds the pinching fingers' joints and the palm position such that
 
 With ``cap_finger``, that finger's joints then put its pad ``cap_hover`` over the centre of
 the cap's top of the tool as it will hang from this pinch (:func:`hanging_pose`), facing it:
-the finger waits there through the pick and the swing, and comes down on the cap.
+the finger waits there through the pick and the swing, and comes down on the cap. With
+``cap_palm_turn`` the solve also chooses a turn of the palm about the pinch axis, made once
+the tool hangs (the tool keeps hanging, the hand turns about it): the cap finger is then
+fitted to the tool as the turned hand sees it (:func:`turned_about`). Where a finger reaches
+over the cap depends on that angle (custom_b's pad ends 0.04 mm from the top's centre with a
+34 deg turn, 3.8 mm without).
 
 With ``stations``, the whole solve runs at each of those grasp stations and keeps the one of
 least total cost (the pinch's and the cap finger's): how well a hand's pinch and cap finger
