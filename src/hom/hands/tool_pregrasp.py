@@ -354,8 +354,6 @@ def _cap_posture(req, length: float, X_hang0, axis_W, centre_W, z, set_z, idsc, 
     from scipy.optimize import least_squares
 
     n = len(lo)
-    turns = np.linspace(-req.cap_palm_turn, req.cap_palm_turn, 5) if req.cap_palm_turn > 0 \
-        else np.zeros(1)
 
     def terms(x):
         zf = np.concatenate([z, x[:n]])
@@ -370,7 +368,7 @@ def _cap_posture(req, length: float, X_hang0, axis_W, centre_W, z, set_z, idsc, 
 
     axes = [np.linspace(a, b, 5) for a, b in zip(lo, hi, strict=True)]
     if req.cap_palm_turn > 0:
-        axes.append(turns)
+        axes.append(np.linspace(-req.cap_palm_turn, req.cap_palm_turn, 5))
         lo = np.append(lo, -req.cap_palm_turn)
         hi = np.append(hi, req.cap_palm_turn)
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
