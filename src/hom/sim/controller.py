@@ -211,6 +211,8 @@ class HomController(LeafSystem):
         # screwdriver's retract phases: off by default, they cost a frame per free finger.
         self.observe_tool_axis = observe_tool_axis
         self.marks: dict[int, np.ndarray] = {}  # finger -> the joints kept by FingerCommand.mark
+        # finger -> its action point C1 (world) at the last update, while in contact
+        self.last_action: dict[int, np.ndarray] = {}
         # The scene's plant is also the dynamics model, evaluated in a context of its own.
         self.scene = scene
         self.plant = scene.plant
@@ -637,8 +639,10 @@ class HomController(LeafSystem):
         """Where free and pinching fingers are around the object's long axis ``z_O`` (Results
         D: the retract, the pinch made antipodal).
 
-        Per free or pinching finger ``k``: ``azimuth_k`` (rad), the angle of its witness point
-        on the object about ``z_O``, from the world x (or y) axis projected across ``z_O``; and
+        Per free or pinching finger ``k``: ``azimuth_k`` (rad), the angle about ``z_O`` of
+        where it touches the object (its action point at the last update, eq. 5, while in
+        contact; else its witness point), from the world x (or y) axis projected across
+        ``z_O``; and
         ``circ_y_k``, ``circ_z_k``, the unit direction ``z_O x n`` (counter-clockwise about
         ``z_O``) in the finger's GCF tangent axes: a ``v_slide`` along it moves the finger
         around the tool. Per free finger also ``axis_offset_{x,y,z}_k``, the vector from the
@@ -659,7 +663,11 @@ class HomController(LeafSystem):
         for k in (*plan.free, *plan.pinch):
             f = self.fingers[k - 1]
             wk = witness[k]
-            r = wk.p_W0 - o
+            # In contact, the witness of a many-part object is the deepest point of one
+            # convex part, not where the finger touches: orca_v2's pinch read 48 deg from
+            # opposite by its witnesses and 32 deg by its action points.
+            p = self.last_action.get(k)
+            r = (wk.p_W0 if p is None else p) - o
             out[f"azimuth_{k}"] = float(np.arctan2(r @ e2, r @ e1))
             R_WB1 = self._body_pose(f)[:3, :3]
             R = frame_from_normal(wk.n_W, R_WB1 @ f.axis_B)
@@ -754,6 +762,8 @@ class HomController(LeafSystem):
         imp: dict[int, tuple[float, np.ndarray]] = {}  # finger -> (force, J_C1^T n)
         est = self.surfaces
         antiwindup = self.gains.antiwindup_distance
+        for k in [k for k in self.last_action if all(f.number != k for f, _, _ in active)]:
+            del self.last_action[k]  # not commanded now: no estimate of where it touches
         for f, fc, weights in active:
             k = f.number
             tg = time.perf_counter()
@@ -787,6 +797,10 @@ class HomController(LeafSystem):
                 if est is not None:
                     est.stop(k)
             rec.contact[k] = in_contact
+            if in_contact and k in rec.action_point:
+                self.last_action[k] = p_act_W
+            else:
+                self.last_action.pop(k, None)
             rec.normal[k] = n_W
             contact_points[k] = p_act_W
             rec.gcf_s += time.perf_counter() - tg
