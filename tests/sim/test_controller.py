@@ -393,7 +393,7 @@ def test_tool_axis_observations_point_a_free_finger_across_to_the_axis():
     n = -z  # from the finger toward the tool
     X_WB = np.eye(4)
     finger = SimpleNamespace(number=2, axis_B=np.array([0.0, 1.0, 0.0]))
-    stub = SimpleNamespace(fingers=[None, finger], _body_pose=lambda f: X_WB, last_action={})
+    stub = SimpleNamespace(fingers=[None, finger], _body_pose=lambda f: X_WB, log=[])
     plan = SimpleNamespace(free=(2,), pinch=())
     out = HomController._tool_axis_observations(stub, {2: WitnessPair(0.008, p1, p0, n)}, X_WO,
                                                 plan)
@@ -407,8 +407,8 @@ def test_tool_axis_observations_point_a_free_finger_across_to_the_axis():
 
 def test_a_touching_finger_s_azimuth_is_where_it_touches_not_its_witness():
     """In contact the azimuth about the tool's axis comes from the finger's action point of
-    the last update (a many-part object's witness in penetration is the deepest point of one
-    convex part); out of contact from its witness point."""
+    the last update's record (a many-part object's witness in penetration is the deepest
+    point of one convex part); out of contact from its witness point."""
     from types import SimpleNamespace
 
     from hom.sim.controller import HomController
@@ -416,13 +416,14 @@ def test_a_touching_finger_s_azimuth_is_where_it_touches_not_its_witness():
 
     X_WO = np.eye(4)
     finger = SimpleNamespace(number=1, axis_B=np.array([0.0, 1.0, 0.0]))
-    stub = SimpleNamespace(fingers=[finger], _body_pose=lambda f: np.eye(4), last_action={})
+    stub = SimpleNamespace(fingers=[finger], _body_pose=lambda f: np.eye(4), log=[])
     plan = SimpleNamespace(free=(), pinch=(1,))
     r = 0.006
     p0 = np.array([r * np.cos(0.3), r * np.sin(0.3), 0.05])  # witness at 0.3 rad
     w = {1: WitnessPair(-0.001, p0, p0, -p0 / np.linalg.norm(p0))}
     out = HomController._tool_axis_observations(stub, w, X_WO, plan)
     assert out["azimuth_1"] == pytest.approx(0.3)
-    stub.last_action[1] = np.array([r * np.cos(-0.2), r * np.sin(-0.2), 0.04])
+    touched = np.array([r * np.cos(-0.2), r * np.sin(-0.2), 0.04])
+    stub.log.append(SimpleNamespace(action_point={1: touched}))  # the last update's record
     out = HomController._tool_axis_observations(stub, w, X_WO, plan)
     assert out["azimuth_1"] == pytest.approx(-0.2)

@@ -16,7 +16,6 @@ def test_pinch_lift_custom_a():
     r = build_run(cfg, tl, align_object_to_pinch=pinch_twist.PAIR)
     advance(r, tl.total_duration, progress=False)
     log = r.controller.log
-    last_action = dict(r.controller.last_action)
     r.close()
     names = [n for _, n in tl.transitions]
     # Events fired: the fingers stopped by the anti-windup clamp before contact, then touched.
@@ -35,6 +34,3 @@ def test_pinch_lift_custom_a():
     assert cosine > np.cos(np.deg2rad(45.0))  # inside a 45 deg friction cone (mu = 1)
     # The contact frames come from the hydroelastic contact (CoP) and the action point filter.
     assert 1 in end.action_point and 2 in end.action_point
-    # ... and are kept, for the tool-axis observations of the next update, while in contact.
-    assert set(last_action) == {1, 2}
-    assert all(np.array_equal(last_action[k], end.action_point[k]) for k in (1, 2))

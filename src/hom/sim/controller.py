@@ -211,8 +211,6 @@ class HomController(LeafSystem):
         # screwdriver's retract phases: off by default, they cost a frame per free finger.
         self.observe_tool_axis = observe_tool_axis
         self.marks: dict[int, np.ndarray] = {}  # finger -> the joints kept by FingerCommand.mark
-        # finger -> its action point C1 (world) at the last update, while in contact
-        self.last_action: dict[int, np.ndarray] = {}
         # The scene's plant is also the dynamics model, evaluated in a context of its own.
         self.scene = scene
         self.plant = scene.plant
@@ -660,13 +658,14 @@ class HomController(LeafSystem):
         e1 = ref - z * (ref @ z)
         e1 /= np.linalg.norm(e1)
         e2 = cross3(z, e1)
+        touching = self.log[-1].action_point if self.log else {}  # the last update's
         for k in (*plan.free, *plan.pinch):
             f = self.fingers[k - 1]
             wk = witness[k]
             # In contact, the witness of a many-part object is the deepest point of one
             # convex part, not where the finger touches: orca_v2's pinch read 48 deg from
             # opposite by its witnesses and 32 deg by its action points.
-            p = self.last_action.get(k)
+            p = touching.get(k)
             r = (wk.p_W0 if p is None else p) - o
             out[f"azimuth_{k}"] = float(np.arctan2(r @ e2, r @ e1))
             R_WB1 = self._body_pose(f)[:3, :3]
@@ -762,8 +761,6 @@ class HomController(LeafSystem):
         imp: dict[int, tuple[float, np.ndarray]] = {}  # finger -> (force, J_C1^T n)
         est = self.surfaces
         antiwindup = self.gains.antiwindup_distance
-        for k in [k for k in self.last_action if all(f.number != k for f, _, _ in active)]:
-            del self.last_action[k]  # not commanded now: no estimate of where it touches
         for f, fc, weights in active:
             k = f.number
             tg = time.perf_counter()
@@ -797,10 +794,6 @@ class HomController(LeafSystem):
                 if est is not None:
                     est.stop(k)
             rec.contact[k] = in_contact
-            if in_contact and k in rec.action_point:
-                self.last_action[k] = p_act_W
-            else:
-                self.last_action.pop(k, None)
             rec.normal[k] = n_W
             contact_points[k] = p_act_W
             rec.gcf_s += time.perf_counter() - tg
