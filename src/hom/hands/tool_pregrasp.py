@@ -56,7 +56,7 @@ from hom.hands.pregrasp_scene import (
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "16"  # bump when the solver changes (cache key)
+VERSION = "17"  # bump when the solver changes (cache key)
 TOUCH_CLEARANCE = 0.002  # m, the cap finger's other links to the tool once its pad is on it
 TOUCH_WEIGHT = 100.0  # 1/m, its residual's weight (at 400 custom_b's best station moved to
 # 14 mm, where its turns stalled after two; custom_a still fell in the load)
@@ -339,6 +339,7 @@ def _cap_terms(req, length: float, X_hang, zf, set_z, idsc, obj_ids, other_ids):
     return terms, w, off, float(touch_clear)
 
 
+CAP_STARTS = 6  # least-squares solves of the cap posture, from the grid's best points
 TURN_WEIGHT = 0.1  # 1/rad, the palm's turn about the pinch axis (none unless it helps)
 
 
@@ -349,8 +350,9 @@ def _cap_posture(req, length: float, X_hang0, axis_W, centre_W, z, set_z, idsc, 
     :func:`_cap_terms` at the tool hanging from that pinch (``X_hang0``,
     :func:`hanging_pose`) as the turned hand sees it (turned back about the axis
     ``axis_W`` through ``centre_W``), a small cost on the turn, and at the pick every finger
-    clear of the lying tool and of the table. A 5^n grid over the finger's joint box (times
-    five turns), then bounded least squares from its six best points."""
+    clear of the lying tool and of the table. A 5^n grid over the finger's joint box, then
+    bounded least squares from its ``CAP_STARTS`` best points; with a turn allowed, the same
+    again over that grid times four turns, kept only if it fits better than no turn."""
     from scipy.optimize import least_squares
 
     n = len(lo)
@@ -367,19 +369,30 @@ def _cap_posture(req, length: float, X_hang0, axis_W, centre_W, z, set_z, idsc, 
                                           other_ids)[0], pick, [TURN_WEIGHT * turn]])
 
     axes = [np.linspace(a, b, 5) for a, b in zip(lo, hi, strict=True)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, n)
+    costs = np.array([float(np.sum(terms(g) ** 2)) for g in grid])
+
+    def best_of(grid, costs, lo, hi):
+        sol = None
+        for i in np.argsort(costs, kind="stable")[:CAP_STARTS]:
+            r = least_squares(terms, grid[i], bounds=(lo, hi), diff_step=1e-4, max_nfev=200)
+            if sol is None or r.cost < sol.cost:
+                sol = r
+        return sol
+
+    # Without a turn first: with one, the solve keeps a turned posture only where it fits
+    # better than the best unturned one (the local solves from the turned grid alone ended
+    # worse than that on another machine's rounding: custom_a 0.224 against 0.117).
+    sol = best_of(grid, costs, lo, hi)
+    x, turn = sol.x, 0.0
     if req.cap_palm_turn > 0:
-        axes.append(np.linspace(-req.cap_palm_turn, req.cap_palm_turn, 5))
-        lo = np.append(lo, -req.cap_palm_turn)
-        hi = np.append(hi, req.cap_palm_turn)
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
-    costs = [float(np.sum(terms(g) ** 2)) for g in grid]
-    sol = None
-    for i in np.argsort(costs)[:6]:
-        r = least_squares(terms, grid[i], bounds=(lo, hi), diff_step=1e-4, max_nfev=200)
-        if sol is None or r.cost < sol.cost:
-            sol = r
-    turn = float(sol.x[n]) if len(sol.x) > n else 0.0
-    return np.concatenate([z, sol.x[:n]]), turn
+        turns = np.linspace(-req.cap_palm_turn, req.cap_palm_turn, 5)
+        grid_t = np.array([[*g, t] for g in grid for t in turns if t != 0.0])
+        costs_t = np.array([float(np.sum(terms(g) ** 2)) for g in grid_t])
+        sol_t = best_of(grid_t, costs_t, np.append(lo, turns[0]), np.append(hi, turns[-1]))
+        if sol_t.cost < sol.cost:
+            x, turn = sol_t.x[:n], float(sol_t.x[n])
+    return np.concatenate([z, x]), turn
 
 
 def turned_about(X: RigidTransform, axis_W: np.ndarray, point_W: np.ndarray,
