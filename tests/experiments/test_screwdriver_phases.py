@@ -142,6 +142,31 @@ def test_retract_targets_are_opposite_and_split_the_correction():
     assert -np.pi <= tg[1] <= np.pi and -np.pi <= tg[3] <= np.pi
 
 
+def test_retract_targets_back_off_against_the_turns_sense():
+    """With ``back`` both places move that far against the turns' sense, still opposite."""
+    from hom.experiments.screwdriver import TURN_RATE, retract_targets
+
+    a, b = -np.deg2rad(80.0), np.deg2rad(130.0)
+    tg0, tg = retract_targets(a, b), retract_targets(a, b, np.deg2rad(15.0))
+    shift = -np.sign(TURN_RATE) * np.deg2rad(15.0)
+    for k in (1, 3):
+        assert np.angle(np.exp(1j * (tg[k] - tg0[k]))) == pytest.approx(shift)
+    assert (tg[3] - tg[1]) % (2 * np.pi) == pytest.approx(np.pi)
+
+
+@pytest.mark.parametrize("tip", [0.0, 0.002, 0.05])
+def test_the_seat_sets_a_lifted_tool_back_down_on_the_table(tip):
+    """After the pinch closes again the palm moves the tool down at TIP_GAIN times the tip's
+    height, at most DESCEND_SPEED, and not at all once the tip is on the table."""
+    from hom.commands import Command, Phase
+    from hom.experiments.screwdriver import DESCEND_SPEED, TIP_GAIN, seat_steer
+
+    cmd = seat_steer(_tool_obs(tip=tip), Phase("seat_1", Command()))
+    v_W = cmd.palm_twist[3:]  # the palm frame is the world's here
+    assert v_W[2] == pytest.approx(-min(TIP_GAIN * tip, DESCEND_SPEED))
+    assert np.allclose(cmd.palm_twist[:3], 0.0)  # upright already: no turn
+
+
 def test_the_retract_steer_slides_each_finger_the_shorter_way_to_its_target():
     from hom.commands import Command, Phase
     from hom.experiments.screwdriver import PUSHER, at_targets, retract_to_steer

@@ -113,6 +113,16 @@ def test_impedance_terms_are_the_numpy_formulas(run):
         np.testing.assert_array_equal(tau, ref_tau)
 
 
+def test_which_fingers_have_their_normal_released():
+    """Pinch and tripod fingers always; a free finger under a force command only while it
+    touches (out of contact it approaches under its position loop); a pusher never."""
+    from hom.sim.controller import releases_normal
+
+    assert releases_normal("pinch", False) and releases_normal("tripod", True)
+    assert releases_normal("free", True) and not releases_normal("free", False)
+    assert not releases_normal("pusher", True) and not releases_normal("hold", True)
+
+
 @pytest.mark.parametrize("bias_and_gravity", [False, True])
 def test_update_matches_the_formulas_it_replaced(run, monkeypatch, bias_and_gravity):
     """``bias_and_gravity``: C - tau_g from CalcBiasTerm and CalcGravityGeneralizedForces (the

@@ -308,22 +308,24 @@ def held_steer(speed: float) -> Callable:
                               palm_twist=held_upright_twist(o, speed))
 
 
-def retract_targets(az1: float, az3: float) -> dict[int, float]:
+def retract_targets(az1: float, az3: float, back: float = 0.0) -> dict[int, float]:
     """Where fingers 1 and 3 go around the tool in a retract (azimuths about ``z_O`` in the
     world, rad): back to where they started the turn (``az1``, ``az3``), each moved by half
     of what those places lack of being opposite, so the next pinch is antipodal (contacts
     that drift apart push the tool sideways under the pinching force) and each finger
-    travels as little as it can (a finger asked to go much further stalled at its limits)."""
+    travels as little as it can (a finger asked to go much further stalled at its limits);
+    both then ``back`` (rad) against the turns' sense, room for the next turn."""
     e = _wrapped(az3 - az1 - np.pi)
-    return {PAIR[0]: _wrapped(az1 + 0.5 * e), PAIR[1]: _wrapped(az3 - 0.5 * e)}
+    b = float(np.sign(TURN_RATE)) * back
+    return {PAIR[0]: _wrapped(az1 + 0.5 * e - b), PAIR[1]: _wrapped(az3 - 0.5 * e - b)}
 
 
 def retract_to_steer(memo: dict, hover: float = 0.005,
-                     home: dict[int, float] | None = None) -> Callable:
+                     home: dict[int, float] | None = None, back: float = 0.0) -> Callable:
     """Fingers 1 and 3, free, slide around the handle to :func:`retract_targets` of ``home``
     (azimuths by finger; by default theirs at the phase's start, where they let go; the
-    targets are decided then and kept in ``memo``) at ``hover`` from it, each along the
-    shorter way, slowing within 10 deg of its target."""
+    targets, ``back`` against the turns' sense, are decided then and kept in ``memo``) at
+    ``hover`` from it, each along the shorter way, slowing within 10 deg of its target."""
 
     def steer(o: Observation, ph: Phase) -> Command:
         if o.t_phase <= 1e-9:
@@ -333,7 +335,7 @@ def retract_to_steer(memo: dict, hover: float = 0.005,
             return ph.command
         if "targets" not in memo:
             h = home or az
-            memo["targets"] = retract_targets(h[PAIR[0]], h[PAIR[1]])
+            memo["targets"] = retract_targets(h[PAIR[0]], h[PAIR[1]], back)
         fingers = {}
         for k in PAIR:
             err = _wrapped(memo["targets"][k] - az[k])
@@ -536,6 +538,11 @@ UPRIGHT_DEG = 1.0
 # released tool settles on finger 2 and the table before fingers 1 and 3 close again. (With
 # finger 2 as a pusher and no wait wuji's tool fell in its third release: 2 cycles, 49.9 deg.)
 RETRACT_MIN_S = 0.8
+# deg, the first regrasp's places (made opposite) this far back against the turns' sense from
+# where fingers 1 and 3 let go: the pinch of the load left wuji's fingers at joint limits in
+# the turns' sense, and its first three turns stalled at 3-4 deg each
+REGRASP_BACK_DEG = 15.0
+SEAT_S = 1.0  # s, at most, the palm setting the gripped tool back on the table (seat_steer)
 
 
 def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
@@ -544,7 +551,8 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
     custom_b's, on the cap's rounded rim, pushed the freed tool over),
     go back (``to_mark``: to their joints when the turn started, :data:`TO_MARK`; else
     around the handle to opposite places, :func:`retract_targets` of where they let go),
-    close and pinch again."""
+    close and pinch again, and set the tool back on the table if the pinch lifted it
+    (:func:`seat_steer`)."""
     memo: dict = {}
     both_touch = lambda o: o.t_phase > 0.1 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
     both_clear = lambda o: all(o.distances[k] > 0.004 for k in PAIR)  # noqa: E731
@@ -559,7 +567,7 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
     else:
         back = Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
                        until_name="fingers 1 and 3 back at their places around the tool, made "
-                       "opposite", steer=retract_to_steer(memo))
+                       "opposite", steer=retract_to_steer(memo, back=np.deg2rad(REGRASP_BACK_DEG)))
     def ease(o: Observation, ph: Phase) -> Command:
         a = min(1.0, o.t_phase / EASE_S)
         return _cmd(_pinch(TURN_DEPTH + a * (EASED_DEPTH - TURN_DEPTH), zero=("roll",),
@@ -577,7 +585,23 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
         Phase(f"regrasp_{tag}", _cmd(_pinch(LOOSE_DEPTH), PRESS), 0.8, until=both_touch,
               until_name="fingers 1 and 3 in contact"),
         Phase(f"tighten_{tag}", _cmd(_pinch(TURN_DEPTH), PRESS), 0.3),
+        Steered(f"seat_{tag}", _cmd(_pinch(TURN_DEPTH), PRESS), SEAT_S,
+                until=lambda o: tip_height(o) < TIP_CONTACT,
+                until_name="tip on the table", steer=seat_steer),
     ]
+
+
+def seat_steer(o: Observation, ph: Phase) -> Command:
+    """The tool gripped again, the palm sets it back on the table before the turn: down at
+    ``TIP_GAIN`` times the tip's height (at most ``DESCEND_SPEED``) while turning it upright
+    about its tip (:func:`upright_about_tip_twist`). A pinch closing on the handle can push
+    the tool up its taper: custom_a's ``tighten_2`` lifted the tip 11.7 mm and tilted it to
+    18.7 deg, and the tool fell from that height in the next release."""
+    V = upright_about_tip_twist(o)
+    if o.palm_pose is not None:
+        vz = -min(TIP_GAIN * max(tip_height(o), 0.0), DESCEND_SPEED)
+        V[3:] += o.palm_pose[:3, :3].T @ np.array([0.0, 0.0, vz])
+    return _cmd(_pinch(TURN_DEPTH), PRESS, palm_twist=V)
 
 
 # ---------------------------------------------------------------------- run and metrics
@@ -678,7 +702,7 @@ def screwdriver_metrics(log, sd: ScrewdriverSpec, tl: Timeline):
     m["picked"] = bool(lifted.any() and (low[lifted][-10:] > 0.01).all() and held[lifted][-10:]
                        .all())
     wield = np.isin(kind, ("press", "turn", "upright", "ease", "release", "retract", "reach",
-                           "regrasp", "tighten", "hold"))
+                           "regrasp", "tighten", "seat", "hold"))
     if wield.any():
         first = int(np.argmax(wield))
         m["loaded_tilt_deg"] = float(tilt_deg[first])

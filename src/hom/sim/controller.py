@@ -169,6 +169,16 @@ class StepLog:
     n_polygons: int = 0  # hydroelastic contact polygons between fingers and the object
 
 
+def releases_normal(mode: str, touching: bool) -> bool:
+    """Whether a finger under impedance has its joint tracking error along the contact
+    normal removed (the position loop does not fight the force, Methods D): pinch and tripod
+    fingers always; a free finger under a force command while it touches (held by its
+    position loop, custom_b's finger 2 on the cap of the freed screwdriver pressed 0.002 N
+    of the 1.5 N commanded, and the tool tipped over on the table); a pusher never (it
+    drives the object kinematically along its normal, eq. 3, the force on top)."""
+    return mode in ("pinch", "tripod") or (mode == "free" and touching)
+
+
 # A pair of convex parts is skipped only if its bound exceeds the best distance by this much
 # (m): far above the distance queries' tolerance.
 _PRUNE_MARGIN = 1e-4
@@ -871,9 +881,9 @@ class HomController(LeafSystem):
             # (:meth:`_release_normal` and :meth:`_impedance`, a finger a compiled call)
             tau_extra = np.zeros(len(self.hand_q))
             for k, (_, g) in imp.items():
-                kernels.impedance_terms(g, self.fingers[k - 1].hand_pos, forces[k],
-                                        cmd.finger(k).mode in ("pinch", "tripod"), theta,
-                                        theta_ref, tau_extra)
+                release = releases_normal(cmd.finger(k).mode, rec.contact.get(k, False))
+                kernels.impedance_terms(g, self.fingers[k - 1].hand_pos, forces[k], release,
+                                        theta, theta_ref, tau_extra)
         # Inverse dynamics on the finger joints; gravity feed-forward on the palm.
         M = plant.CalcMassMatrix(ctx)
         if self._forces is not None:  # C(q, v) v - tau_g(q) in one call
