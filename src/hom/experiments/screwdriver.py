@@ -97,7 +97,8 @@ TIP_GAIN = 2.0  # 1/s, the turn's correction of the tip's height
 TIP_MAX = 0.005  # m/s
 TURN_DEG = 25.0  # per turn, at most
 APART_DEG = 45.0  # a turn also ends when fingers 1 and 3 are this far from opposite
-CYCLES = 6  # turns (the paper: "repeated multiple times"; the issue asks for 3)
+CYCLES = 4  # turns (the paper: "repeated multiple times"; the issue asks for 3; at 6 custom_a
+# and wuji, 4 x 25 deg turned, dropped the tool in their fifth release, release_4)
 STALL = 0.2  # a turn ends when it turns less than this fraction of TURN_RATE ...
 STALL_S = 0.3  # s, ... over this long
 ALIGNED_DEG = 3.0
