@@ -100,9 +100,9 @@ def custom_b_full(tmp_path_factory):
 
 @pytest.mark.slow
 @pytest.mark.xfail(reason="on an AMD EPYC the tool pregrasp solves to another pinch (14 mm, "
-                   "finger 2 3.3 mm off the cap's centre); finger 2's abduction then sits "
-                   "0.2 rad past its limit, its pad 5.7 mm from the axis, and the tool tips "
-                   "over in the first release (measured; it passed on the machine before, "
+                   "finger 2 3.3 mm off the cap's centre); finger 2's pad then ends 5.7 mm from "
+                   "the axis, on the edge of the cap's top, and the tool tips over in the "
+                   "first release (measured; it passed on the machine before, "
                    "0.05 deg, 6 cycles, 149.8 deg)", strict=False)
 def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
     """custom_b picks, loads and wields the tool (issue 8's checks): the palm turned 34 deg

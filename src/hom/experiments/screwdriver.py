@@ -540,8 +540,8 @@ UPRIGHT_DEG = 1.0
 # finger 2 as a pusher and no wait wuji's tool fell in its third release: 2 cycles, 49.9 deg.)
 RETRACT_MIN_S = 0.8
 # deg, the first regrasp's places (made opposite) this far back against the turns' sense from
-# where fingers 1 and 3 let go: the pinch of the load left wuji's fingers at joint limits in
-# the turns' sense, and its first three turns stalled at 3-4 deg each
+# where fingers 1 and 3 let go: from the places themselves wuji's first three turns stalled at
+# 3-4 deg each (its later ones turned 21-24); from 15 deg back they turn 25 each
 REGRASP_BACK_DEG = 15.0
 SEAT_S = 1.0  # s, at most, the palm setting the gripped tool back on the table (seat_steer)
 

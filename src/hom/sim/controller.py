@@ -173,8 +173,8 @@ def releases_normal(mode: str, touching: bool) -> bool:
     """Whether a finger under impedance has its joint tracking error along the contact
     normal removed (the position loop does not fight the force, Methods D): pinch and tripod
     fingers always; a free finger under a force command while it touches (held by its
-    position loop, custom_b's finger 2 on the cap of the freed screwdriver pressed 0.002 N
-    of the 1.5 N commanded, and the tool tipped over on the table); a pusher never (it
+    position loop, custom_b's finger 2 on the cap of the freed screwdriver pressed at most
+    0.09 N of the 1.5 N commanded, and the tool tipped over on the table); a pusher never (it
     drives the object kinematically along its normal, eq. 3, the force on top)."""
     return mode in ("pinch", "tripod") or (mode == "free" and touching)
 
