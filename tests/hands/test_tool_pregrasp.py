@@ -21,11 +21,14 @@ from hom.hands.tool_pregrasp import (
 )
 
 
+def _solve(hand: str):
+    cfg, sd = load_hand(hand), spec()
+    return cfg, sd, solve_tool_pregrasp(cfg, sd, request(sd))
+
+
 @pytest.fixture(scope="module")
 def solved():
-    cfg = load_hand("custom_a")
-    sd = spec()
-    return cfg, sd, solve_tool_pregrasp(cfg, sd, request(sd))
+    return _solve("custom_a")
 
 
 def test_pinch_across_the_tool_at_clearance(solved):
@@ -121,9 +124,7 @@ def _cap_finger_in_turned_scene(cfg, sd, res, angle):
 @pytest.fixture(scope="module")
 def solved_b():
     """custom_b, whose cap finger fits better with the palm turned (34 deg, measured)."""
-    cfg = load_hand("custom_b")
-    sd = spec()
-    return cfg, sd, solve_tool_pregrasp(cfg, sd, request(sd))
+    return _solve("custom_b")
 
 
 def test_the_palm_turn_is_the_hands_turn_about_the_pinch_axis(solved_b):
