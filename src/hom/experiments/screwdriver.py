@@ -21,14 +21,17 @@ The same weights and gains as the other experiments; every phase change is an ev
   pinch axis; the pinch grips again and the palm, keeping the tool upright, moves down until
   the tip touches the table;
 * **wield**: finger 2 presses the tool against the table through the cap's flat top;
-  fingers 1 and 3 first regrasp at opposite places around the handle (ease, let go, slide
-  around it, close: :func:`retract_targets`), then turn the tool about its long axis
+  fingers 1 and 3 first regrasp at opposite places around the handle, ``REGRASP_BACK_DEG``
+  back against the turns' sense (ease, let go, slide around it, close:
+  :func:`retract_targets`), then turn the tool about its long axis
   (object body ``w_z`` reference, with corrections that keep it upright and on the table,
   :func:`turn_twist`) while finger 2, pressing, goes with the cap (:data:`FOLLOW`), until
   the turn reaches ``TURN_DEG`` (or stalls); they ease the pinch and let go, go back in
   joint space to their pose when that turn started (:data:`TO_MARK`), close and pinch
-  again, and turn again: ``CYCLES`` turns. Between a turn and the release the palm, the
-  tool still gripped, sets it upright about its tip (:func:`upright_about_tip_twist`).
+  again (the palm setting the tool back on the table if the pinch lifted it,
+  :func:`seat_steer`), and turn again: ``CYCLES`` turns. Between a turn and the release
+  the palm, the tool still gripped, sets it upright about its tip
+  (:func:`upright_about_tip_twist`).
 
 From finger 2's approach on, a tool more than ``FALLEN_DEG`` from vertical has fallen: the
 run stops there (``Timeline.abort``).
@@ -595,9 +598,9 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
 def seat_steer(o: Observation, ph: Phase) -> Command:
     """The tool gripped again, the palm sets it back on the table before the turn: down at
     ``TIP_GAIN`` times the tip's height (at most ``DESCEND_SPEED``) while turning it upright
-    about its tip (:func:`upright_about_tip_twist`). A pinch closing on the handle can push
-    the tool up its taper: custom_a's ``tighten_2`` lifted the tip 11.7 mm and tilted it to
-    18.7 deg, and the tool fell from that height in the next release."""
+    about its tip (:func:`upright_about_tip_twist`). A pinch closing on the handle can lift
+    the tool: custom_a's ``tighten_2`` lifted the tip 11.7 mm and tilted it to 18.7 deg, and
+    the tool fell from that height in the next release."""
     V = upright_about_tip_twist(o)
     if o.palm_pose is not None:
         vz = -min(TIP_GAIN * max(tip_height(o), 0.0), DESCEND_SPEED)

@@ -382,7 +382,7 @@ def _cap_posture(req, length: float, X_hang0, axis_W, centre_W, z, set_z, idsc, 
 
     # Without a turn first: with one, the solve keeps a turned posture only where it fits
     # better than the best unturned one (the local solves from the turned grid alone ended
-    # worse than that on another machine's rounding: custom_a 0.224 against 0.117).
+    # worse than that with an AMD EPYC's rounding: custom_a 0.224 against 0.117).
     sol = best_of(grid, costs, lo, hi)
     x, turn = sol.x, 0.0
     if req.cap_palm_turn > 0:

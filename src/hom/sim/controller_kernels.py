@@ -404,9 +404,10 @@ def normal_joint_direction(X_WB, J_b, v_idx, p_W, n_W, out) -> None:
 def impedance_terms(g, hand_pos, force, release, theta, theta_ref, tau) -> None:
     """One finger under impedance, its joints ``hand_pos`` in the hand arrays (Methods D).
 
-    With ``release`` (pinch and tripod fingers; free fingers under a force command while
-    they touch) the normal component of the joint tracking
-    error is removed from ``θ_ref`` (the inverse-dynamics PD does not fight the force):
+    With ``release`` (:func:`hom.sim.controller.releases_normal`: pinch and tripod fingers,
+    and free fingers under a force command while they touch) the normal component of the
+    joint tracking error is removed from ``θ_ref`` (the inverse-dynamics PD does not fight
+    the force):
     ``θ_ref -= g (gᵀ (θ_ref − θ)) / gᵀg`` unless ``gᵀg < 1e-12``; then the impedance torques
     ``tau += force g``. In place, the arithmetic of the numpy formulas to the bit (their dot
     products of a finger's few joints are sequential sums)."""
