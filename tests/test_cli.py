@@ -107,7 +107,7 @@ def test_hands_lists_all_four(hands_dir: Path):
     for name in ("custom_a", "custom_b", "orca_v2", "wuji"):
         assert name in p.stdout
     assert "NOT FOUND" not in p.stdout
-    assert str(hands_dir / "wuji" / "right.urdf") in p.stdout
+    assert str((hands_dir / "wuji" / "right.urdf").resolve()) in p.stdout  # printed resolved
 
 
 def test_hands_reports_missing(tmp_path: Path):
