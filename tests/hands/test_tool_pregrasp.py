@@ -142,17 +142,18 @@ def test_the_palm_turn_is_the_hands_turn_about_the_pinch_axis(solved_b):
 
 
 def _turn_kept_only_if_better(cfg, sd, res):
-    """Where no turn is allowed none is made; where one is, the cap finger fits at least as
-    well as without it, and strictly better if the solve keeps a turn (custom_a's solve from
-    the turned grid alone once ended at cost 0.224 against 0.117 unturned)."""
+    """Where no turn is allowed none is made; where one is, pinch and cap finger fit at least
+    as well as without it, and strictly better if the solve keeps a turn (custom_a's solve
+    from the turned grid alone once ended at cap cost 0.224 against 0.117 unturned)."""
     from dataclasses import replace
 
     still = solve_tool_pregrasp(cfg, sd, replace(request(sd), station=res.station, stations=(),
                                                  cap_palm_turn=0.0))
     assert still.palm_turn == 0.0
-    assert res.cap_cost <= still.cap_cost + 1e-12
+    # (totals: without a turn the solve may keep another of its pinches)
+    assert res.total_cost <= still.total_cost + 1e-12
     if res.palm_turn != 0.0:
-        assert res.cap_cost < still.cap_cost
+        assert res.total_cost < still.total_cost
 
 
 def test_a_palm_turn_is_kept_only_where_it_fits_better(solved):
@@ -239,3 +240,38 @@ def test_missing_finger_is_a_clear_error():
     cfg = load_hand("custom_a")
     with pytest.raises(HomError, match="finger 5"):
         solve_tool_pregrasp(cfg, spec(), ToolPinchRequest(pair=(1, 5)))
+
+
+def test_the_pinch_of_least_total_cost_is_kept(solved_b, monkeypatch):
+    """The pinch's starts each end in a pinch; the solve gives them a cap posture in order of
+    their cost and keeps the least total (pinch + cap). It is never worse than the best
+    pinch alone with its cap posture, and every pinch left without one costs, alone, at
+    least that total (it could not have won)."""
+    from dataclasses import replace
+
+    import hom.hands.tool_pregrasp as tp_mod
+
+    cfg, sd, res = solved_b
+    solutions, tried = [], []
+    real_solutions, real_with_cap = tp_mod.continuation_solutions, tp_mod._with_cap
+
+    def record_solutions(*a, **k):
+        out = real_solutions(*a, **k)
+        solutions.extend(out)
+        return out
+
+    def record_cap(req, obj, z, cost, *a):
+        out = real_with_cap(req, obj, z, cost, *a)
+        tried.append((cost, out[0]))
+        return out
+
+    monkeypatch.setattr(tp_mod, "continuation_solutions", record_solutions)
+    monkeypatch.setattr(tp_mod, "_with_cap", record_cap)
+    got = solve_tool_pregrasp(cfg, sd, replace(request(sd), station=res.station, stations=()))
+    assert len(solutions) == tp_mod.PINCH_STARTS
+    costs = sorted(s.cost for s in solutions)
+    assert [c for c, _ in tried] == pytest.approx(costs[:len(tried)])  # in order of cost
+    assert got.total_cost == pytest.approx(min(t for _, t in tried))
+    assert got.total_cost <= tried[0][1] + 1e-12  # the best pinch alone, with its cap
+    assert all(c >= got.total_cost for c in costs[len(tried):])
+    assert got.pregrasp.joints == res.pregrasp.joints

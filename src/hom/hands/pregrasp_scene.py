@@ -43,14 +43,15 @@ def hand_geometry(info, finger_bodies) -> tuple[list, list]:
     return hand_ids, other_ids
 
 
-def continuation_solve(residuals, seeds, lb, ub, wn: list, weights=(1.5, 3.0, 8.0),
-                       good: float = 2e-3):
+def continuation_solutions(residuals, seeds, lb, ub, wn: list, weights=(1.5, 3.0, 8.0),
+                           good: float = -1.0) -> list:
     """Bounded least squares from each seed, first with the normal terms' weight ``wn[0]`` at
-    0.5 (a feasible pose), then raised through ``weights`` (insist on the normals); the best
-    result (scipy's ``OptimizeResult``), stopping early once its cost is below ``good``."""
+    0.5 (a feasible pose), then raised through ``weights`` (insist on the normals); every
+    seed's result (scipy's ``OptimizeResult``), in seed order, stopping after the first whose
+    cost is below ``good``."""
     from scipy.optimize import least_squares
 
-    best = None
+    out = []
     for z0 in seeds:
         wn[0] = 0.5
         s = least_squares(residuals, np.clip(z0, lb, ub), bounds=(lb, ub), diff_step=1e-4,
@@ -58,11 +59,17 @@ def continuation_solve(residuals, seeds, lb, ub, wn: list, weights=(1.5, 3.0, 8.
         for w in weights:
             wn[0] = w
             s = least_squares(residuals, s.x, bounds=(lb, ub), diff_step=1e-4, max_nfev=150)
-        if best is None or s.cost < best.cost:
-            best = s
-        if best.cost < good:
+        out.append(s)
+        if s.cost < good:
             break
-    return best
+    return out
+
+
+def continuation_solve(residuals, seeds, lb, ub, wn: list, weights=(1.5, 3.0, 8.0),
+                       good: float = 2e-3):
+    """The best of :func:`continuation_solutions` (the first below ``good``, if one is)."""
+    return min(continuation_solutions(residuals, seeds, lb, ub, wn, weights, good),
+               key=lambda s: s.cost)
 
 
 def pregrasp_at(info, pctx, X_WO, q_hand: np.ndarray):

@@ -27,6 +27,13 @@ least total cost (the pinch's and the cap finger's): how well a hand's pinch and
 fit the tool changes by millimetres of station, and not alike on every hand (custom_a's cap
 finger ends 4.5 mm off the top's centre at 18 mm from the cap, 0.6 mm at 14).
 
+The pinch is solved from :data:`PINCH_STARTS` starts (four set ones, the rest drawn with a
+fixed seed), and each pinch, in order of its cost, gets its cap posture: the least total
+(pinch + cap) is kept, and a pinch costing more alone than the best total so far is not tried.
+(From four starts orca_v2's best pinch cost 1.23, its contacts 6 mm apart in height, and the
+tool turned out of it at the squeeze; custom_b's cap finger waited with its abduction at its
+limit.)
+
 A thin tool lying on a table cannot be pinched at its equator by fingertips wider than it is
 tall: the table term then lifts the contacts above the equator, and the antipodal term keeps
 them as opposed as that allows. The result is cached (keyed by the hand's config, the tool's
@@ -48,6 +55,7 @@ from hom.cache import content_key, entry_dir, write_atomic
 from hom.errors import HomError
 from hom.hands.config import HandConfig, Pregrasp
 from hom.hands.pregrasp_scene import (
+    continuation_solutions,
     continuation_solve,
     hand_geometry,
     joint_ranges,
@@ -56,7 +64,9 @@ from hom.hands.pregrasp_scene import (
 from hom.sim.queries import min_distance, witness_pair
 from hom.sim.scene import build_scene, finger_geometries
 
-VERSION = "17"  # bump when the solver changes (cache key)
+VERSION = "19"  # bump when the solver changes (cache key)
+PINCH_STARTS = 16  # the pinch's least-squares starts: four set ones, the rest drawn
+PINCH_DRAW = 0  # the draw's seed (the same starts on every machine)
 TOUCH_CLEARANCE = 0.002  # m, the cap finger's other links to the tool once its pad is on it
 TOUCH_WEIGHT = 100.0  # 1/m, its residual's weight (at 400 custom_b's best station moved to
 # 14 mm, where its turns stalled after two; custom_a still fell in the load)
@@ -266,19 +276,66 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
     lb = np.concatenate([lower[var_idx], p0 - span])
     ub = np.concatenate([upper[var_idx], p0 + span])
     seeds = []
+    offsets = []
     for dz, curl in ((0.0, 1.0), (0.01, 1.3), (-0.01, 0.8), (0.02, 1.6)):
         seed = np.clip(q_start[var_idx] * curl, lower[var_idx], upper[var_idx])
-        dp = np.concatenate([R_WP.inverse().multiply([0, 0, dz]), np.zeros(3)])
-        seeds.append(np.concatenate([seed, p0 + dp]))
-    best = continuation_solve(residuals, seeds, lb, ub, wn)
-    z = best.x
-    cost = float(best.cost)
+        offsets.append(p0 + np.concatenate([R_WP.inverse().multiply([0, 0, dz]), np.zeros(3)]))
+        seeds.append(np.concatenate([seed, offsets[-1]]))
+    # More starts, the pinching fingers' joints drawn across their ranges (fixed draw): the
+    # solves end wherever the hull's piecewise-constant normals stop them, and which of four
+    # starts ends best changed with the machine's rounding (orca_v2's best pinch cost 1.23 on
+    # an AMD EPYC, its contacts 6 mm apart in height).
+    rng = np.random.default_rng(PINCH_DRAW)
+    for i in range(PINCH_STARTS - len(seeds)):
+        u = rng.uniform(0.1, 0.9, len(var_idx))
+        seeds.append(np.concatenate([lower[var_idx] + u * (upper[var_idx] - lower[var_idx]),
+                                     offsets[i % len(offsets)]]))
+    if not req.cap_finger:
+        sols = [continuation_solve(residuals, seeds, lb, ub, wn)]
+    else:
+        sols = sorted(continuation_solutions(residuals, seeds, lb, ub, wn),
+                      key=lambda r: r.cost)
+    best = None
+    for sol in sols:
+        # The pinch and its cap posture solved together would be one large non-smooth solve;
+        # instead the cap posture is solved for the pinches in order of their cost, and the
+        # least total kept: the best pinch alone moved custom_a's and wuji's cap pads 5.7 and
+        # 6.1 mm off the cap's centre. A pinch costing more than the best total so far cannot
+        # win (a cap cost is never negative), so the rest are not given one.
+        if best is not None and sol.cost >= best[0]:
+            break
+        cand = _with_cap(req, obj, sol.x, float(sol.cost), set_z, residuals, ids1, ids2,
+                         obj_ids, other_ids, hand_ids, table_ids, other_clearance, X_WO, info,
+                         fc if req.cap_finger else None, lower, upper, c_idx)
+        if best is None or cand[0] < best[0]:
+            best = cand
+    _, z, cost, cap, axis_pinch, centre = best
+    query = set_z(z)
+    w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
+    table_c = float(min_distance(query, hand_ids, table_ids))
+    other_c = float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0
+    pre = pregrasp_at(info, pctx, X_WO, hand_q(z))
+    X_PW = plant.EvalBodyPoseInWorld(pctx, info.palm_body).inverse()
+    axis_P = X_PW.rotation().multiply(axis_pinch)
+    centre_P = X_PW.multiply(centre)
+    return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
+                        table_c, other_c, cost, station=float(req.station),
+                        pinch_axis_P=tuple(float(v) for v in axis_P),
+                        pinch_centre_P=tuple(float(v) for v in centre_P), **cap)
+
+
+def _with_cap(req, obj, z, cost: float, set_z, residuals, ids1, ids2, obj_ids, other_ids,
+              hand_ids, table_ids, other_clearance: float, X_WO, info, fc, lower, upper,
+              c_idx):
+    """The pinch ``z`` (of least-squares cost ``cost``) with its cap posture
+    (:func:`_cap_posture`, where ``fc`` names the cap finger): ``(total cost, z with the cap
+    finger's joints, pinch cost, cap fields of ToolPregrasp, pinch axis, pinch centre)``."""
     cap = {}
     query = set_z(z)
     p1, p2 = (witness_pair(query, ids, obj_ids).p_W0 for ids in (ids1, ids2))
     axis_pinch = (p2 - p1) / np.linalg.norm(p2 - p1)
     centre = 0.5 * (p1 + p2)
-    if req.cap_finger:
+    if fc is not None:
         idsc = finger_geometries(info, fc.body)
         X_hang0 = hanging_pose(X_WO, p1, p2)
         lo_c, hi_c = inside_limits(lower[c_idx], upper[c_idx], req.cap_joint_margin)
@@ -295,18 +352,7 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
                    hang_tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))),
                    cap_cost=0.5 * float(np.sum(terms ** 2)) + 0.5 * (TURN_WEIGHT * turn) ** 2,
                    cap_touch_clearance=touch, palm_turn=float(turn))
-    query = set_z(z)
-    w1, w2 = witness_pair(query, ids1, obj_ids), witness_pair(query, ids2, obj_ids)
-    table_c = float(min_distance(query, hand_ids, table_ids))
-    other_c = float(min_distance(query, other_ids, obj_ids)) if other_ids else 1.0
-    pre = pregrasp_at(info, pctx, X_WO, hand_q(z))
-    X_PW = plant.EvalBodyPoseInWorld(pctx, info.palm_body).inverse()
-    axis_P = X_PW.rotation().multiply(axis_pinch)
-    centre_P = X_PW.multiply(centre)
-    return ToolPregrasp(pre, (float(w1.distance), float(w2.distance)), float(w1.n_W @ w2.n_W),
-                        table_c, other_c, cost, station=float(req.station),
-                        pinch_axis_P=tuple(float(v) for v in axis_P),
-                        pinch_centre_P=tuple(float(v) for v in centre_P), **cap)
+    return cost + cap.get("cap_cost", 0.0), z, cost, cap, axis_pinch, centre
 
 
 def _cap_terms(req, length: float, X_hang, zf, set_z, idsc, obj_ids, other_ids):
