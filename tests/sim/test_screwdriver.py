@@ -70,6 +70,8 @@ def test_wuji_screwdriver_meets_the_issue_checks(wuji_full):
     assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
     assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
     assert res.success
+    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
+    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
 
 
 @pytest.fixture(scope="module")
@@ -89,6 +91,8 @@ def test_custom_a_screwdriver_meets_the_issue_checks(custom_a_full):
     assert res.success
     released = [p for p in m["phases"] if p["phase"].startswith("release_")]
     assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
+    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
+    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
     assert m["pregrasp"]["hang_tilt_deg"] < 10.0  # the level pinch axis
 
 
@@ -99,17 +103,16 @@ def custom_b_full(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="on an AMD EPYC the tool pregrasp solves to another pinch (14 mm, "
-                   "finger 2 3.3 mm off the cap's centre); finger 2's pad then ends 5.7 mm from "
-                   "the axis, on the edge of the cap's top, and the tool tips over in the "
-                   "first release (measured; it passed on the machine before, "
-                   "0.05 deg, 6 cycles, 149.8 deg)", strict=False)
 def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
-    """custom_b picks, loads and wields the tool (issue 8's checks): the palm turned 34 deg
-    about the pinch axis once the tool hangs, finger 2 on the cap's flat top and in the
-    releases going with the freed tool."""
+    """custom_b picks, loads and wields the tool (issue 8's checks; measured 0.05 deg, 1.0,
+    4 cycles, 92.2 deg): the palm turned 32 deg about the pinch axis once the tool hangs,
+    finger 2 on the cap's flat top (its pregrasp 1.6 mm off the centre) and still touching
+    it in every release."""
     res, _ = custom_b_full
     m = res.metrics
+    assert m["pregrasp"]["cap_offset_mm"] < 3.0, m["pregrasp"]
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
     assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
     assert res.success
+    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
+    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
