@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 
+from hom.cache import entry_dir
 from hom.errors import HomError
 from hom.experiments.screwdriver import request, spec
 from hom.hands.search import load_hand
@@ -27,12 +28,20 @@ def _solve(hand: str):
 
 
 @pytest.fixture(scope="module")
-def solved():
-    return _solve("custom_a")
+def solved(tmp_path_factory):
+    """custom_a's pregrasp through the tests' own cache (conftest's folder; a module fixture
+    is set up before the autouse one points HOM_CACHE_DIR there): solved and stored here
+    unless an earlier test stored it, read back in :func:`test_cached_by_content`."""
+    cfg, sd = load_hand("custom_a"), spec()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOM_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "hom-cache"))
+        path = entry_dir("tool_pregrasps", cache_key(cfg, sd, request(sd))) / "pregrasp.json"
+        res = tool_pregrasp(cfg, sd, request(sd))
+    return cfg, sd, res, path
 
 
 def test_pinch_across_the_tool_at_clearance(solved):
-    cfg, sd, res = solved
+    cfg, sd, res = solved[:3]
     req = request(sd)
     assert all(abs(d - req.clearance) < 0.0025 for d in res.distances), res.distances
     assert res.antipodal < -0.85  # normals within ~30 deg of opposite
@@ -48,7 +57,7 @@ def test_pinch_across_the_tool_at_clearance(solved):
 
 def test_cap_finger_waits_over_the_hanging_tools_top(solved):
     """Finger 2's pad over where the cap's top will be, facing down onto it."""
-    cfg, sd, res = solved
+    cfg, sd, res = solved[:3]
     req = request(sd)
     assert abs(res.cap_distance - req.cap_hover) < 0.004, res.cap_distance
     assert res.cap_offset < 0.005  # within the 5 mm cap's flat top
@@ -60,7 +69,7 @@ def test_the_station_of_least_total_cost_is_kept(solved):
     solved alone there it is the same pregrasp, and another candidate costs more."""
     from dataclasses import replace
 
-    cfg, sd, res = solved
+    cfg, sd, res = solved[:3]
     req = request(sd)
     assert len(req.stations) > 1 and res.station in req.stations
     alone = solve_tool_pregrasp(cfg, sd, replace(req, station=res.station, stations=()))
@@ -82,7 +91,7 @@ def test_the_touch_term_keeps_the_cap_fingers_other_links_off_the_tool(solved, m
 
     import hom.hands.tool_pregrasp as TP
 
-    cfg, sd, res = solved
+    cfg, sd, res = solved[:3]
     assert np.isfinite(res.cap_touch_clearance) and res.cap_touch_clearance > -0.0015
     monkeypatch.setattr(TP, "TOUCH_WEIGHT", 0.0)
     without = solve_tool_pregrasp(cfg, sd, replace(request(sd), station=res.station,
@@ -157,7 +166,7 @@ def _turn_kept_only_if_better(cfg, sd, res):
 
 
 def test_a_palm_turn_is_kept_only_where_it_fits_better(solved):
-    _turn_kept_only_if_better(*solved)
+    _turn_kept_only_if_better(*solved[:3])
 
 
 def test_a_palm_turn_is_kept_only_where_it_fits_better_b(solved_b):
@@ -205,13 +214,18 @@ def test_inside_limits_keeps_a_margin_or_the_middle_third():
 
 
 def test_cached_by_content(solved):
-    cfg, sd, res = solved
-    first = tool_pregrasp(cfg, sd, request(sd))  # solves and stores
+    """The fixture's call solved and stored the entry; the same request reads it back at
+    once, the same pregrasp as a solve without the cache."""
+    cfg, sd, res, path = solved
+    assert path.exists()
     t0 = time.perf_counter()
     again = tool_pregrasp(cfg, sd, request(sd))
     assert time.perf_counter() - t0 < 0.5
-    assert again.pregrasp.joints == first.pregrasp.joints == res.pregrasp.joints
+    assert again.pregrasp.joints == res.pregrasp.joints
     assert np.allclose(again.pregrasp.palm_xyz, res.pregrasp.palm_xyz)
+    assert again.total_cost == pytest.approx(res.total_cost)
+    # (that it is the pregrasp a solve without the cache finds:
+    # test_the_station_of_least_total_cost_is_kept)
 
 
 
