@@ -64,7 +64,8 @@ def test_wuji_screwdriver_picked_and_lowered(wuji_full):
 
 @pytest.mark.slow
 def test_wuji_screwdriver_meets_the_issue_checks(wuji_full):
-    """Issue 8's checks on wuji (measured 0.03 deg, 1.0, 4 cycles, 99.9 deg)."""
+    """Issue 8's checks on wuji (measured 0.03 deg, 1.0, 4 cycles, 99.9 deg), finger 2 on the
+    cap at the end of every release."""
     res, _ = wuji_full
     m = res.metrics
     assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
@@ -89,8 +90,6 @@ def test_custom_a_screwdriver_meets_the_issue_checks(custom_a_full):
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
     assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
     assert res.success
-    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
-    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
     released = [p for p in m["phases"] if p["phase"].startswith("release_")]
     assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
     assert m["pregrasp"]["hang_tilt_deg"] < 10.0  # the level pinch axis
