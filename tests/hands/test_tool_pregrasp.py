@@ -215,7 +215,7 @@ def test_inside_limits_keeps_a_margin_or_the_middle_third():
 
 def test_cached_by_content(solved):
     """The fixture's call solved and stored the entry; the same request reads it back at
-    once, the same pregrasp as a solve without the cache."""
+    once, the same pregrasp."""
     cfg, sd, res, path = solved
     assert path.exists()
     t0 = time.perf_counter()
