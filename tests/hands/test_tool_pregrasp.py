@@ -35,13 +35,12 @@ def solved(tmp_path_factory):
     cfg, sd = load_hand("custom_a"), spec()
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("HOM_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "hom-cache"))
-        path = entry_dir("tool_pregrasps", cache_key(cfg, sd, request(sd))) / "pregrasp.json"
         res = tool_pregrasp(cfg, sd, request(sd))
-    return cfg, sd, res, path
+    return cfg, sd, res
 
 
 def test_pinch_across_the_tool_at_clearance(solved):
-    cfg, sd, res = solved[:3]
+    cfg, sd, res = solved
     req = request(sd)
     assert all(abs(d - req.clearance) < 0.0025 for d in res.distances), res.distances
     assert res.antipodal < -0.85  # normals within ~30 deg of opposite
@@ -57,7 +56,7 @@ def test_pinch_across_the_tool_at_clearance(solved):
 
 def test_cap_finger_waits_over_the_hanging_tools_top(solved):
     """Finger 2's pad over where the cap's top will be, facing down onto it."""
-    cfg, sd, res = solved[:3]
+    cfg, sd, res = solved
     req = request(sd)
     assert abs(res.cap_distance - req.cap_hover) < 0.004, res.cap_distance
     assert res.cap_offset < 0.005  # within the 5 mm cap's flat top
@@ -69,7 +68,7 @@ def test_the_station_of_least_total_cost_is_kept(solved):
     solved alone there it is the same pregrasp, and another candidate costs more."""
     from dataclasses import replace
 
-    cfg, sd, res = solved[:3]
+    cfg, sd, res = solved
     req = request(sd)
     assert len(req.stations) > 1 and res.station in req.stations
     alone = solve_tool_pregrasp(cfg, sd, replace(req, station=res.station, stations=()))
@@ -91,7 +90,7 @@ def test_the_touch_term_keeps_the_cap_fingers_other_links_off_the_tool(solved, m
 
     import hom.hands.tool_pregrasp as TP
 
-    cfg, sd, res = solved[:3]
+    cfg, sd, res = solved
     assert np.isfinite(res.cap_touch_clearance) and res.cap_touch_clearance > -0.0015
     monkeypatch.setattr(TP, "TOUCH_WEIGHT", 0.0)
     without = solve_tool_pregrasp(cfg, sd, replace(request(sd), station=res.station,
@@ -166,7 +165,7 @@ def _turn_kept_only_if_better(cfg, sd, res):
 
 
 def test_a_palm_turn_is_kept_only_where_it_fits_better(solved):
-    _turn_kept_only_if_better(*solved[:3])
+    _turn_kept_only_if_better(*solved)
 
 
 def test_a_palm_turn_is_kept_only_where_it_fits_better_b(solved_b):
@@ -216,8 +215,9 @@ def test_inside_limits_keeps_a_margin_or_the_middle_third():
 def test_cached_by_content(solved):
     """The fixture's call solved and stored the entry; the same request reads it back at
     once, the same pregrasp."""
-    cfg, sd, res, path = solved
-    assert path.exists()
+    cfg, sd, res = solved
+    path = entry_dir("tool_pregrasps", cache_key(cfg, sd, request(sd))) / "pregrasp.json"
+    assert path.exists()  # (HOM_CACHE_DIR: the same folder as the fixture's)
     t0 = time.perf_counter()
     again = tool_pregrasp(cfg, sd, request(sd))
     assert time.perf_counter() - t0 < 0.5
@@ -260,7 +260,7 @@ def test_the_pinch_of_least_total_cost_is_kept(solved_b, monkeypatch):
     """The pinch's starts each end in a pinch; the solve gives them a cap posture in order of
     their cost and keeps the least total (pinch + cap). It is never worse than the best
     pinch alone with its cap posture, and every pinch left without one costs, alone, at
-    least that total (it could not have won)."""
+    least that total (the bound the solve stops at)."""
     from dataclasses import replace
 
     import hom.hands.tool_pregrasp as tp_mod

@@ -29,7 +29,7 @@ finger ends 4.5 mm off the top's centre at 18 mm from the cap, 0.6 mm at 14).
 
 The pinch is solved from :data:`PINCH_STARTS` starts (four set ones, the rest drawn with a
 fixed seed), and each pinch, in order of its cost, gets its cap posture: the least total
-(pinch + cap) is kept, and a pinch costing more alone than the best total so far is not tried.
+(pinch + cap) is kept; a pinch costing more alone than the best total so far is not tried.
 (From four starts orca_v2's best pinch cost 1.23, its contacts 6 mm apart in height, and the
 tool turned out of it at the squeeze; custom_b's cap finger waited with its abduction at its
 limit.)
@@ -300,8 +300,10 @@ def solve_tool_pregrasp(config: HandConfig, obj, request: ToolPinchRequest | Non
         # The pinch and its cap posture solved together would be one large non-smooth solve;
         # instead the cap posture is solved for the pinches in order of their cost, and the
         # least total kept: the best pinch alone moved custom_a's and wuji's cap pads 5.7 and
-        # 6.1 mm off the cap's centre. A pinch costing more than the best total so far cannot
-        # win (a cap cost is never negative), so the rest are not given one.
+        # 6.1 mm off the cap's centre. The rest are not given one once a pinch alone costs
+        # more than the best total so far: a cap cost is never negative. (The bound is the
+        # pinch's cost before the cap finger moves; moved, that finger can change the pinch's
+        # clearance term a little, so the bound is close, not exact.)
         if best is not None and sol.cost >= best[0]:
             break
         cand = _with_cap(req, obj, sol.x, float(sol.cost), set_z, residuals, ids1, ids2,
