@@ -74,6 +74,13 @@ LOOSEN_S = 2.0  # s, the ramp from GRIP_DEPTH to LOOSE_DEPTH
 SWING_DEPTH = 0.0035  # m, a looser pinch (a pinch at the handle's equator has long contact
 # patches whose friction torque about the pinch axis outweighs gravity's at LOOSE_DEPTH)
 LOOSEST_DEPTH = 0.0015  # m, the loosest (custom_b's tool only starts to swing below 3.5 mm)
+# deg: a pinch from which the tool is predicted to hang further than this from vertical (the
+# pregrasp's hang_tilt: the pinch axis oblique to the tool, its contacts at different
+# heights) holds it in the palm turn at SWING_DEPTH, not LOOSEST_DEPTH. In orca_v2's pinch
+# (28 deg predicted) the tool slid 10 mm along its axis through the thumb's contact in the
+# swing, to the cap's rim, and fell out of the loosest pinch in the palm turn; the other
+# hands' pinches (0.7-7.7 deg) keep the loosest.
+OBLIQUE_HANG_DEG = 15.0
 PUSH_DEPTH = 0.006  # m, finger 2 as pusher / pressing
 LIFT_SPEED = 0.03  # m/s
 DESCEND_SPEED = 0.03  # m/s
@@ -410,12 +417,23 @@ def palm_turn_twist(axis_P, centre_P, rate: float) -> np.ndarray:
     return np.concatenate([rate * a, rate * cross3(c, a)])
 
 
+def palm_turn_depth(hang_tilt: float) -> float:
+    """The pinch's reference penetration while the palm turns about the pinch axis: the
+    loosest (the tool keeps hanging while the hand turns about it), or ``SWING_DEPTH`` for a
+    pinch from which the tool hangs more than ``OBLIQUE_HANG_DEG`` from vertical
+    (``hang_tilt``, rad, the pregrasp's prediction; NaN: none predicted)."""
+    oblique = bool(np.isfinite(hang_tilt) and hang_tilt > np.deg2rad(OBLIQUE_HANG_DEG))
+    return SWING_DEPTH if oblique else LOOSEST_DEPTH
+
+
 def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
-             station: float | None = None, palm_turn=None) -> Timeline:
+             station: float | None = None, palm_turn=None,
+             hang_tilt: float = float("nan")) -> Timeline:
     """The phases; ``station``: the pinch's along the tool (m, object z; by default
     :func:`request`'s), from which the lift clears the table; ``palm_turn``: ``(angle,
     axis_P, centre_P)``, the pregrasp's turn of the palm about the pinch axis once the tool
-    hangs (none if None or 0)."""
+    hangs (none if None or 0), made in the pinch of :func:`palm_turn_depth` of
+    ``hang_tilt`` (rad, the pregrasp's predicted hang)."""
     station = request(sd).station if station is None else station
     lift_h = station + LIFT_MARGIN
     both_near = lambda o: all(o.distances[k] < 0.0035 for k in PAIR)  # noqa: E731
@@ -444,7 +462,8 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
     if palm_turn is not None and abs(palm_turn[0]) > 1e-3:
         angle, axis_P, centre_P = palm_turn
         rate = float(np.sign(angle)) * PALM_TURN_RATE
-        phases.append(Phase("palm_turn", _cmd(_pinch(LOOSEST_DEPTH, zero=("spin",)),
+        phases.append(Phase("palm_turn", _cmd(_pinch(palm_turn_depth(hang_tilt),
+                                                     zero=("spin",)),
                                               palm_twist=palm_turn_twist(axis_P, centre_P,
                                                                          rate)),
                             abs(angle) / PALM_TURN_RATE))
@@ -500,23 +519,28 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
         while len(hist) > 1 and hist[1][0] <= o.t_phase - STALL_S:
             hist.pop(0)
         stalled = (o.t_phase > 2 * STALL_S and hist[0][0] <= o.t_phase - STALL_S
-                   and hist[-1][1] - hist[0][1] < STALL * TURN_RATE * STALL_S)
+                   and hist[-1][1] - hist[0][1] < STALL * abs(TURN_RATE) * STALL_S)
         # The contacts roll around the handle as it turns, and not alike on every hand:
         # the turn also ends when they come too far from opposite (the pinch would squeeze
         # the tool out sideways; measured on wuji at ~70 deg apart).
         err = antipodal_error(o)
         apart = err is not None and o.t_phase > 0.1 and abs(err) > np.deg2rad(APART_DEG)
-        return abs(memo["turned"]) >= np.deg2rad(TURN_DEG) or apart or stalled
+        reached = abs(memo["turned"]) >= np.deg2rad(TURN_DEG)
+        if reached or apart or stalled:  # why the turn ended, for the run's report
+            turn_phase.memo["ended"] = ("turned" if reached else "apart" if apart
+                                        else "stalled")
+            return True
+        return False
 
     # Each turn marks its start, where the following retract goes back to. (Keeping the first
     # turn's mark for every retract instead: custom_b 5 cycles, 132.7 deg, against 6, 149.8.)
     grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True, mark=True)
-    phases: list[Phase] = [
-        Steered(f"turn_{tag}", _cmd(grip, FOLLOW, object_twist=turn), 2.5, until=turned,
-                until_name=f"{TURN_DEG} deg about the long axis, fingers 1 and 3 more "
-                f"than {APART_DEG} deg from opposite, or stalled",
-                steer=lambda o, ph: _cmd(grip, FOLLOW, object_twist=turn_twist(o, TURN_RATE))),
-    ]
+    turn_phase = Steered(
+        f"turn_{tag}", _cmd(grip, FOLLOW, object_twist=turn), 2.5, until=turned,
+        until_name=f"{TURN_DEG} deg about the long axis, fingers 1 and 3 more than "
+        f"{APART_DEG} deg from opposite, or stalled",
+        steer=lambda o, ph: _cmd(grip, FOLLOW, object_twist=turn_twist(o, TURN_RATE)))
+    phases: list[Phase] = [turn_phase]
     held = _pinch(TURN_DEPTH)
     if last:
         phases.append(Phase("hold", _cmd(held, PRESS), 0.5))
@@ -621,7 +645,8 @@ def prepare(config: HandConfig, hand_path=None):
     R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
     cfg = replace(config, pregrasp=tp.pregrasp)
     return cfg, sd, tp, timeline(cfg, sd, R_WP, station=tp.station,
-                                 palm_turn=(tp.palm_turn, tp.pinch_axis_P, tp.pinch_centre_P))
+                                 palm_turn=(tp.palm_turn, tp.pinch_axis_P, tp.pinch_centre_P),
+                                 hang_tilt=tp.hang_tilt)
 
 
 def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) -> Result:
@@ -642,6 +667,8 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                            "palm_turn_deg": round(float(np.degrees(tp.palm_turn)), 2)}
     metrics["transitions"] = [(round(t, 3), n) for t, n in ex.run.controller.timeline.transitions]
     metrics["phases"] = phase_summary(log)
+    metrics["turns"] = turn_summary(log, ex.run.controller.timeline,
+                                    pair_joint_limits(ex.run.sim, cfg))
     metrics["build_s"] = round(ex.build_s, 2)
     metrics["profile"] = profile_summary(log, ex.wall_s)
     metrics["controller_update_median_ms"] = float(np.median([x.update_s for x in log]) * 1e3)
@@ -655,6 +682,53 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
                         object_twist=np.array([x.object_twist for x in log]))
     plot_screwdriver(out / f"{NAME}.png", log, sd, config.name)
     return res
+
+
+LIMIT_NEAR = 0.02  # rad, a joint this near a limit of its range counts as at it
+
+
+def pair_joint_limits(sim, config: HandConfig) -> dict[str, tuple[int, float, float]]:
+    """The pinching fingers' joints: name -> (index in the plant's positions, lower,
+    upper limit (rad))."""
+    plant = sim.plant
+    out = {}
+    for k in PAIR:
+        for name in config.fingers[k - 1].joints:
+            j = plant.GetJointByName(name)
+            out[name] = (int(j.position_start()), float(j.position_lower_limits()[0]),
+                         float(j.position_upper_limits()[0]))
+    return out
+
+
+def joints_at_limits(q: np.ndarray, limits: dict[str, tuple[int, float, float]],
+                     near: float = LIMIT_NEAR) -> list[str]:
+    """The joints of ``limits`` (:func:`pair_joint_limits`) within ``near`` (rad) of a limit
+    at the plant positions ``q``, as ``name=value (lower|upper)``."""
+    out = []
+    for name, (i, lo, hi) in limits.items():
+        v = float(q[i])
+        if v - lo <= near or hi - v <= near:
+            out.append(f"{name}={v:.2f} ({'lower' if v - lo <= hi - v else 'upper'})")
+    return out
+
+
+def turn_summary(log, tl: Timeline, limits: dict[str, tuple[int, float, float]]) -> dict:
+    """Per turn of the wield: why it ended (``turned``: ``TURN_DEG`` reached; ``apart``:
+    fingers 1 and 3 too far from opposite; ``stalled``; null if it ran its time out or the
+    run ended in it) and the
+    pinching fingers' joints at their limits when it started and when it ended
+    (:func:`joints_at_limits`). A turn that stalls with a joint at its limit shows which."""
+    by_name = {p.name: p for p in tl.phases}
+    out: dict = {}
+    for name, group in groupby(log, key=lambda x: x.phase):
+        if _phase_kind(name) != "turn":
+            continue
+        rows = list(group)
+        ph = by_name.get(name)
+        out[name] = {"ended": getattr(ph, "memo", {}).get("ended"),
+                     "at_limit_start": joints_at_limits(rows[0].q, limits),
+                     "at_limit_end": joints_at_limits(rows[-1].q, limits)}
+    return out
 
 
 def _phase_kind(p: str) -> str:
