@@ -423,3 +423,81 @@ def test_the_palm_turn_twist_turns_the_hand_about_the_pinch_axis():
     Ra = exp_so3(a * np.pi / 2)
     assert np.allclose(R, Ra, atol=1e-9)
     assert np.allclose(p, c - Ra @ c, atol=2e-5)
+
+
+def test_an_oblique_pinch_holds_the_tool_firmer_in_the_palm_turn():
+    """The palm turn's pinch is the loosest unless the pregrasp predicts the tool to hang
+    from it more than OBLIQUE_HANG_DEG from vertical; the timeline's palm_turn uses it."""
+    from hom.experiments import screwdriver as sd
+    from hom.hands.search import load_hand
+    from hom.objects.screwdriver import ScrewdriverSpec
+
+    assert sd.palm_turn_depth(np.deg2rad(28.0)) == sd.SWING_DEPTH
+    assert sd.palm_turn_depth(np.deg2rad(7.7)) == sd.LOOSEST_DEPTH
+    assert sd.palm_turn_depth(np.deg2rad(sd.OBLIQUE_HANG_DEG)) == sd.LOOSEST_DEPTH
+    assert sd.palm_turn_depth(float("nan")) == sd.LOOSEST_DEPTH
+    assert sd.SWING_DEPTH > sd.LOOSEST_DEPTH
+    turn = (0.4, (1.0, 0.0, 0.0), (0.0, 0.0, 0.1))
+    for hang, depth in ((np.deg2rad(28.0), sd.SWING_DEPTH), (np.deg2rad(4.5), sd.LOOSEST_DEPTH)):
+        tl = sd.timeline(load_hand("custom_a"), ScrewdriverSpec(), np.eye(3), palm_turn=turn,
+                         hang_tilt=hang)
+        ph = next(p for p in tl.phases if p.name == "palm_turn")
+        assert all(ph.command.fingers[k].force == depth for k in sd.PAIR)
+
+
+def _turn_obs(tp: float, angle: float, apart_deg: float = 0.0) -> Observation:
+    X = np.eye(4)
+    X[:3, :3] = exp_so3(np.array([0.0, 0.0, angle]))
+    a1 = 0.3
+    extra = {"azimuth_1": a1, "azimuth_3": a1 + np.pi + np.deg2rad(apart_deg)}
+    return Observation(t=tp, t_phase=tp, distances={1: -0.001, 2: -0.001, 3: -0.001},
+                       in_contact={1: True, 2: True, 3: True}, object_height=0.0,
+                       extra=extra, object_pose=X, palm_pose=np.eye(4))
+
+
+@pytest.mark.parametrize(("rate_frac", "apart_deg", "ended", "t_end"), [
+    (1.0, 0.0, "turned", None),  # TURN_DEG at the reference rate
+    (0.1, 0.0, "stalled", 0.6),  # a tenth of the rate: stalled once 2 STALL_S have passed
+    (1.0, 50.0, "apart", 0.1),  # fingers 1 and 3 50 deg from opposite: ends after 0.1 s
+])
+def test_a_turn_reports_why_it_ended(rate_frac, apart_deg, ended, t_end):
+    from hom.experiments import screwdriver as sd
+
+    turn = sd.wield_cycle("1", last=False)[0]
+    assert turn.name == "turn_1"
+    dt, t = 0.002, 0.0
+    while not turn.done(_turn_obs(t, rate_frac * sd.TURN_RATE * t, apart_deg)):
+        t += dt
+        assert t < turn.duration
+    assert turn.memo["ended"] == ended
+    if t_end is None:
+        t_end = np.deg2rad(sd.TURN_DEG) / sd.TURN_RATE
+    assert t == pytest.approx(t_end, abs=2 * dt)
+
+
+def test_joints_at_limits_names_each_joint_near_its_range_end():
+    from hom.experiments.screwdriver import joints_at_limits, turn_summary
+
+    limits = {"a": (0, -0.5, 0.5), "b": (1, 0.0, 1.6), "c": (2, -1.0, 1.0)}
+    q = np.array([0.49, 0.01, 0.3])
+    assert joints_at_limits(q, limits) == ["a=0.49 (upper)", "b=0.01 (lower)"]
+    assert joints_at_limits(q, limits, near=0.005) == []
+
+    class Row:
+        def __init__(self, phase, q):
+            self.phase, self.q = phase, np.asarray(q, float)
+
+    class Ph:
+        def __init__(self, name, ended):
+            self.name, self.memo = name, {"ended": ended}
+
+    class Tl:
+        phases = [Ph("turn_1", "stalled"), Ph("turn_2", "turned")]
+
+    log = [Row("press", q), Row("turn_1", [0.0, 0.8, 0.0]), Row("turn_1", q),
+           Row("upright_1", q), Row("turn_2", [0.0, 1.6, 0.0]), Row("turn_2", [0.0, 0.8, 0.0])]
+    s = turn_summary(log, Tl(), limits)
+    assert s == {"turn_1": {"ended": "stalled", "at_limit_start": [],
+                            "at_limit_end": ["a=0.49 (upper)", "b=0.01 (lower)"]},
+                 "turn_2": {"ended": "turned", "at_limit_start": ["b=1.60 (upper)"],
+                            "at_limit_end": []}}

@@ -115,3 +115,40 @@ def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
     assert res.success
     released = [p for p in m["phases"] if p["phase"].startswith("release_")]
     assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
+
+
+@pytest.fixture(scope="module")
+def orca_full(tmp_path_factory):
+    from conftest import vendor_hands_dir
+
+    if vendor_hands_dir() is None:
+        pytest.skip("vendor hand data not found (HOM_HAND_PATH)")
+    out = tmp_path_factory.mktemp("screwdriver-orca_v2")
+    return S.run(load_hand("orca_v2"), out, progress=False), out
+
+
+@pytest.mark.slow
+def test_orca_v2_loads_the_screwdriver_and_keeps_it_through_the_wield(orca_full):
+    """orca_v2's pinch is oblique (the tool predicted to hang 28 deg from it): the palm turn
+    holds it at SWING_DEPTH, and the tool is loaded upright (measured 1.3 deg) and stays on
+    the table and in the hand through every release (before, it fell out of the loosest
+    pinch in the palm turn). Its turns stall: the report names the joints at their limits."""
+    res, _ = orca_full
+    m = res.metrics
+    assert m["pregrasp"]["hang_tilt_deg"] > S.OBLIQUE_HANG_DEG, m["pregrasp"]
+    assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
+    assert not m["dropped"] and m["stopped"] is None, m
+    assert set(m["turns"]) == {f"turn_{i}" for i in range(1, S.CYCLES + 1)}
+    stalled = [v for v in m["turns"].values() if v["ended"] == "stalled"]
+    assert stalled and all(v["at_limit_end"] for v in stalled), m["turns"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="orca_v2's turns stall: its middle finger's abduction "
+                   "sits at its limit under the pinch and the thumb alone turns the tool, "
+                   "~25 deg at most (README, experiment 4)")
+def test_orca_v2_screwdriver_meets_the_issue_checks(orca_full):
+    res, _ = orca_full
+    m = res.metrics
+    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0, m
+    assert res.success
