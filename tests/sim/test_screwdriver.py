@@ -145,8 +145,8 @@ def test_orca_v2_loads_the_screwdriver_and_keeps_it_through_the_wield(orca_full)
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="orca_v2's turns stall: its middle finger's abduction "
-                   "sits at its limit under the pinch and the thumb alone turns the tool, "
-                   "~25 deg at most (README, experiment 4)")
+                   "sits at its limit under the pinch and the thumb alone turns the tool "
+                   "until its own joints reach theirs (README, experiment 4)")
 def test_orca_v2_screwdriver_meets_the_issue_checks(orca_full):
     res, _ = orca_full
     m = res.metrics

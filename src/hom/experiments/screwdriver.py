@@ -14,7 +14,8 @@ The same weights and gains as the other experiments; every phase change is an ev
 * **load**: the pinch loosens (``w_spin`` zero: a revolute joint) until the tool swings about
   the pinch axis to within ``HANG_DEG`` of vertical under gravity, its cap rising under
   finger 2; the palm turns about the pinch axis by the pregrasp's ``palm_turn`` (the
-  loose tool keeps hanging; :func:`palm_turn_twist`); finger 2 comes down on the cap,
+  loose tool keeps hanging; :func:`palm_turn_twist`; an oblique pinch holds it firmer,
+  :func:`palm_turn_depth`); finger 2 comes down on the cap,
   centring itself over the tool's axis on the way
   (:func:`cap_approach_steer`), and, as a pusher (eq. 3), turns the tool with
   ``s`` toward vertical while the palm turns it upright about the horizontal normal to the
@@ -715,9 +716,9 @@ def joints_at_limits(q: np.ndarray, limits: dict[str, tuple[int, float, float]],
 def turn_summary(log, tl: Timeline, limits: dict[str, tuple[int, float, float]]) -> dict:
     """Per turn of the wield: why it ended (``turned``: ``TURN_DEG`` reached; ``apart``:
     fingers 1 and 3 too far from opposite; ``stalled``; null if it ran its time out or the
-    run ended in it) and the
-    pinching fingers' joints at their limits when it started and when it ended
-    (:func:`joints_at_limits`). A turn that stalls with a joint at its limit shows which."""
+    run ended in it) and the pinching fingers' joints at their limits when it started and
+    when it ended (:func:`joints_at_limits`). A turn that stalls with a joint at its limit
+    shows which."""
     by_name = {p.name: p for p in tl.phases}
     out: dict = {}
     for name, group in groupby(log, key=lambda x: x.phase):
