@@ -39,14 +39,19 @@ def test_wuji_picks_the_screwdriver_off_its_rest(hands_dir):
     assert np.isfinite(end.q).all()
 
 
-@pytest.fixture(scope="module")
-def wuji_full(tmp_path_factory):
+def _vendor_run(tmp_path_factory, hand: str):
+    """The screwdriver run on a vendor hand (skipped without the hand data) and its folder."""
     from conftest import vendor_hands_dir
 
     if vendor_hands_dir() is None:
         pytest.skip("vendor hand data not found (HOM_HAND_PATH)")
-    out = tmp_path_factory.mktemp("screwdriver-wuji")
-    return S.run(load_hand("wuji"), out, progress=False), out
+    out = tmp_path_factory.mktemp(f"screwdriver-{hand}")
+    return S.run(load_hand(hand), out, progress=False), out
+
+
+@pytest.fixture(scope="module")
+def wuji_full(tmp_path_factory):
+    return _vendor_run(tmp_path_factory, "wuji")
 
 
 @pytest.mark.slow
@@ -119,12 +124,7 @@ def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
 
 @pytest.fixture(scope="module")
 def orca_full(tmp_path_factory):
-    from conftest import vendor_hands_dir
-
-    if vendor_hands_dir() is None:
-        pytest.skip("vendor hand data not found (HOM_HAND_PATH)")
-    out = tmp_path_factory.mktemp("screwdriver-orca_v2")
-    return S.run(load_hand("orca_v2"), out, progress=False), out
+    return _vendor_run(tmp_path_factory, "orca_v2")
 
 
 @pytest.mark.slow

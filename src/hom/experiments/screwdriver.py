@@ -669,7 +669,7 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
     metrics["transitions"] = [(round(t, 3), n) for t, n in ex.run.controller.timeline.transitions]
     metrics["phases"] = phase_summary(log)
     metrics["turns"] = turn_summary(log, ex.run.controller.timeline,
-                                    pair_joint_limits(ex.run.sim, cfg))
+                                    pair_joint_limits(ex.run, cfg))
     metrics["build_s"] = round(ex.build_s, 2)
     metrics["profile"] = profile_summary(log, ex.wall_s)
     metrics["controller_update_median_ms"] = float(np.median([x.update_s for x in log]) * 1e3)
@@ -688,17 +688,13 @@ def run(config: HandConfig, out: Path, hand_path=None, progress: bool = True) ->
 LIMIT_NEAR = 0.02  # rad, a joint this near a limit of its range counts as at it
 
 
-def pair_joint_limits(sim, config: HandConfig) -> dict[str, tuple[int, float, float]]:
+def pair_joint_limits(run, config: HandConfig) -> dict[str, tuple[int, float, float]]:
     """The pinching fingers' joints: name -> (index in the plant's positions, lower,
-    upper limit (rad))."""
-    plant = sim.plant
-    out = {}
-    for k in PAIR:
-        for name in config.fingers[k - 1].joints:
-            j = plant.GetJointByName(name)
-            out[name] = (int(j.position_start()), float(j.position_lower_limits()[0]),
-                         float(j.position_upper_limits()[0]))
-    return out
+    upper limit (rad)), the limits the controller of ``run`` holds."""
+    sim, ctrl = run.sim, run.controller
+    pos = {n: i for i, n in enumerate(sim.hand_joint_names)}
+    return {n: (int(sim.hand_q_idx[pos[n]]), float(ctrl.lower[pos[n]]), float(ctrl.upper[pos[n]]))
+            for k in PAIR for n in config.fingers[k - 1].joints}
 
 
 def joints_at_limits(q: np.ndarray, limits: dict[str, tuple[int, float, float]],
