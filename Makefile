@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/hom run pinch-twist --hand $(HAND) --out $(OUT)
+	$(BIN)/hom run screwdriver --hand $(HAND) --out $(OUT)
 
 # Headless Chromium for the teleop page test (Debian's package); best effort: without apt
 # (or root) the test skips with a reason and `make test` goes on.

@@ -445,28 +445,35 @@ def test_an_oblique_pinch_holds_the_tool_firmer_in_the_palm_turn():
         assert all(ph.command.fingers[k].force == depth for k in sd.PAIR)
 
 
-def _turn_obs(tp: float, angle: float, apart_deg: float = 0.0) -> Observation:
+def _turn_obs(tp: float, angle: float, apart_deg: float = 0.0,
+              start_apart_deg: float = 0.0, extra: dict | None = None) -> Observation:
+    """Fingers 1 and 3 ``start_apart_deg`` from opposite at the turn's start, then
+    ``apart_deg``."""
     X = np.eye(4)
     X[:3, :3] = exp_so3(np.array([0.0, 0.0, angle]))
     a1 = 0.3
-    extra = {"azimuth_1": a1, "azimuth_3": a1 + np.pi + np.deg2rad(apart_deg)}
+    apart = start_apart_deg if tp <= 1e-9 else apart_deg
+    extra = {"azimuth_1": a1, "azimuth_3": a1 + np.pi + np.deg2rad(apart), **(extra or {})}
     return Observation(t=tp, t_phase=tp, distances={1: -0.001, 2: -0.001, 3: -0.001},
                        in_contact={1: True, 2: True, 3: True}, object_height=0.0,
                        extra=extra, object_pose=X, palm_pose=np.eye(4))
 
 
-@pytest.mark.parametrize(("rate_frac", "apart_deg", "ended", "t_end"), [
-    (1.0, 0.0, "turned", None),  # TURN_DEG at the reference rate
-    (0.1, 0.0, "stalled", 0.6),  # a tenth of the rate: stalled once 2 STALL_S have passed
-    (1.0, 50.0, "apart", 0.1),  # fingers 1 and 3 50 deg from opposite: ends after 0.1 s
+@pytest.mark.parametrize(("rate_frac", "start", "apart_deg", "ended", "t_end"), [
+    (1.0, 0.0, 0.0, "turned", None),  # TURN_DEG at the reference rate
+    (0.1, 0.0, 0.0, "stalled", 0.6),  # a tenth of the rate: stalled once 2 STALL_S have passed
+    (1.0, 0.0, 50.0, "apart", 0.1),  # fingers 1 and 3 50 deg from opposite: ends after 0.1 s
+    (1.0, 40.0, 48.0, "turned", None),  # started 40 deg apart: 48 is within APART_BEYOND_DEG
+    (1.0, 40.0, 51.0, "apart", 0.1),  # ... and 51 beyond it
 ])
-def test_a_turn_reports_why_it_ended(rate_frac, apart_deg, ended, t_end):
+def test_a_turn_reports_why_it_ended(rate_frac, start, apart_deg, ended, t_end):
     from hom.experiments import screwdriver as sd
 
+    assert sd.APART_DEG < 40.0 + sd.APART_BEYOND_DEG < 51.0
     turn = sd.wield_cycle("1", last=False)[0]
     assert turn.name == "turn_1"
     dt, t = 0.002, 0.0
-    while not turn.done(_turn_obs(t, rate_frac * sd.TURN_RATE * t, apart_deg)):
+    while not turn.done(_turn_obs(t, rate_frac * sd.TURN_RATE * t, apart_deg, start)):
         t += dt
         assert t < turn.duration
     assert turn.memo["ended"] == ended
@@ -501,3 +508,61 @@ def test_joints_at_limits_names_each_joint_near_its_range_end():
                             "at_limit_end": ["a=0.49 (upper)", "b=0.01 (lower)"]},
                  "turn_2": {"ended": "turned", "at_limit_start": ["b=1.60 (upper)"],
                             "at_limit_end": []}}
+
+
+def test_an_oblique_pinch_turns_softer_and_regrasps_further_back():
+    """wield_style: the default turn pinch and first regrasp, or OBLIQUE_* for a pinch the
+    tool hangs from more than OBLIQUE_HANG_DEG; the timeline's turns, eases, tightens and
+    seats pinch at its depth."""
+    from hom.experiments import screwdriver as sd
+    from hom.hands.search import load_hand
+    from hom.objects.screwdriver import ScrewdriverSpec
+
+    assert sd.wield_style(np.deg2rad(28.0)) == sd.WieldStyle(
+        sd.OBLIQUE_TURN_DEPTH, np.deg2rad(sd.OBLIQUE_REGRASP_BACK_DEG))
+    for hang in (np.deg2rad(7.7), np.deg2rad(sd.OBLIQUE_HANG_DEG), float("nan")):
+        assert sd.wield_style(hang) == sd.WieldStyle(sd.TURN_DEPTH,
+                                                     np.deg2rad(sd.REGRASP_BACK_DEG))
+    assert sd.OBLIQUE_TURN_DEPTH < sd.TURN_DEPTH
+    assert sd.OBLIQUE_REGRASP_BACK_DEG > sd.REGRASP_BACK_DEG
+    for hang, depth in ((np.deg2rad(28.0), sd.OBLIQUE_TURN_DEPTH),
+                        (np.deg2rad(4.5), sd.TURN_DEPTH)):
+        tl = sd.timeline(load_hand("custom_a"), ScrewdriverSpec(), np.eye(3), hang_tilt=hang)
+        gripped = [p for p in tl.phases
+                   if p.name.split("_")[0] in ("turn", "tighten", "ease")]
+        assert len(gripped) == 3 * sd.CYCLES
+        for p in gripped:
+            assert all(p.command.fingers[k].force == depth for k in sd.PAIR), p.name
+        seat = next(p for p in tl.phases if p.name == "seat_1")
+        cmd = seat.steer(_turn_obs(0.0, 0.0), seat)
+        assert all(cmd.fingers[k].force == depth for k in sd.PAIR)
+
+
+def test_finger_2_marks_the_first_turn_and_goes_back_there_once_it_drifted():
+    """turn_1 marks finger 2's joints (later turns do not); every regrasp after a turn has a
+    restore phase between tighten and seat, with finger 2 held, pressing, going to its mark;
+    the phase is skipped if finger 2 starts it within MARK_DRIFT of its mark, and ends once it
+    is within MARK_TOL (after 0.1 s)."""
+    from hom.experiments import screwdriver as sd
+
+    first, second = sd.wield_cycle("1", last=False), sd.wield_cycle("2", last=False)
+    assert first[0].command.fingers[sd.PUSHER].mark
+    assert not second[0].command.fingers[sd.PUSHER].mark
+    for cycle in (first, second):
+        names = [p.name for p in cycle]
+        i = names.index(f"restore_{cycle[0].name[-1]}")
+        assert names[i - 1].startswith("tighten_") and names[i + 1].startswith("seat_")
+        f2 = cycle[i].command.fingers[sd.PUSHER]
+        assert f2.mode == "hold" and f2.to_mark and f2.force == sd.PUSH_DEPTH
+        assert all(cycle[i].command.fingers[k].mode == "pinch" for k in sd.PAIR)
+    assert not any(p.name.startswith("restore_") for p in sd.regrasp_phases("0", False))
+
+    def obs(tp, err):
+        return _turn_obs(tp, 0.0, extra=None if err is None else {"mark_error_2": err})
+
+    assert sd.restored(obs(0.0, None))  # no mark
+    assert sd.restored(obs(0.0, 0.5 * sd.MARK_DRIFT))  # skipped
+    assert not sd.restored(obs(0.0, 2.0 * sd.MARK_DRIFT))
+    assert not sd.restored(obs(0.05, 0.5 * sd.MARK_TOL))  # not before 0.1 s
+    assert not sd.restored(obs(0.2, 2.0 * sd.MARK_TOL))
+    assert sd.restored(obs(0.2, 0.5 * sd.MARK_TOL))

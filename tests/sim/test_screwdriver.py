@@ -132,23 +132,29 @@ def test_orca_v2_loads_the_screwdriver_and_keeps_it_through_the_wield(orca_full)
     """orca_v2's pinch is oblique (the tool predicted to hang 28 deg from it): the palm turn
     holds it at SWING_DEPTH, and the tool is loaded upright (measured 1.3 deg) and stays on
     the table and in the hand through every release (before, it fell out of the loosest
-    pinch in the palm turn). Its turns stall: the report names the joints at their limits."""
+    pinch in the palm turn). Its index, going with the cap, drifts more than MARK_DRIFT in
+    every turn and goes back to its first turn's joints before the next (restore_k)."""
     res, _ = orca_full
     m = res.metrics
     assert m["pregrasp"]["hang_tilt_deg"] > S.OBLIQUE_HANG_DEG, m["pregrasp"]
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
     assert not m["dropped"] and m["stopped"] is None, m
     assert set(m["turns"]) == {f"turn_{i}" for i in range(1, S.CYCLES + 1)}
+    restores = {p["phase"]: p["t_end"] - p["t_start"] for p in m["phases"]
+                if p["phase"].startswith("restore_")}
+    assert len(restores) == S.CYCLES - 1 and min(restores.values()) > 0.1, restores
     stalled = [v for v in m["turns"].values() if v["ended"] == "stalled"]
-    assert stalled and all(v["at_limit_end"] for v in stalled), m["turns"]
+    assert all(v["at_limit_end"] for v in stalled), m["turns"]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="orca_v2's turns stall: its middle finger's abduction "
-                   "sits at its limit under the pinch and the thumb alone turns the tool "
-                   "until its own joints reach theirs (README, experiment 4)")
 def test_orca_v2_screwdriver_meets_the_issue_checks(orca_full):
+    """Issue 8's checks on orca_v2 (measured 1.29 deg, 1.0, 4 cycles, 93.5 deg): its oblique
+    pinch turns at OBLIQUE_TURN_DEPTH after a first regrasp OBLIQUE_REGRASP_BACK_DEG back."""
     res, _ = orca_full
     m = res.metrics
-    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0, m
+    assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
+    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
     assert res.success
+    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
+    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released

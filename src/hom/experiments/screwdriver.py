@@ -41,7 +41,7 @@ run stops there (``Timeline.abort``).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from itertools import groupby
 from pathlib import Path
 
@@ -82,6 +82,13 @@ LOOSEST_DEPTH = 0.0015  # m, the loosest (custom_b's tool only starts to swing b
 # swing, to the cap's rim, and fell out of the loosest pinch in the palm turn; the other
 # hands' pinches (0.7-7.7 deg) keep the loosest.
 OBLIQUE_HANG_DEG = 15.0
+# An oblique pinch also wields the tool its own way (wield_style): the tool turned in it at
+# OBLIQUE_TURN_DEPTH (less sideways squeeze from contacts 40-75 deg from opposite; orca_v2's
+# turns in the 16 mm pinch stalled at 13 deg, in a 6 mm one they make 25), the first regrasp's
+# places OBLIQUE_REGRASP_BACK_DEG back (more room for the thumb, whose joints end orca_v2's
+# turns). On wuji the 6 mm pinch and 30 deg back stalled its first turns (1.6-2.7 deg).
+OBLIQUE_TURN_DEPTH = 0.006  # m
+OBLIQUE_REGRASP_BACK_DEG = 30.0
 PUSH_DEPTH = 0.006  # m, finger 2 as pusher / pressing
 LIFT_SPEED = 0.03  # m/s
 DESCEND_SPEED = 0.03  # m/s
@@ -107,9 +114,16 @@ UPRIGHT_MAX = 0.1  # rad/s
 TIP_GAIN = 2.0  # 1/s, the turn's correction of the tip's height
 TIP_MAX = 0.005  # m/s
 TURN_DEG = 25.0  # per turn, at most
-APART_DEG = 45.0  # a turn also ends when fingers 1 and 3 are this far from opposite
+# deg, the first regrasp's places (made opposite) this far back against the turns' sense from
+# where fingers 1 and 3 let go: from the places themselves wuji's first three turns stalled at
+# 3-4 deg each (its later ones turned 21-24); from 15 deg back they turn 25 each
+REGRASP_BACK_DEG = 15.0
+APART_DEG = 45.0  # a turn also ends when fingers 1 and 3 are this far from opposite, ...
+APART_BEYOND_DEG = 10.0  # ... or this much further from it than when it started, if later
 CYCLES = 4  # turns (the paper: "repeated multiple times"; the issue asks for 3; at 6 custom_a
-# and wuji, 4 x 25 deg turned, dropped the tool in their fifth release, release_4)
+# and wuji, 4 x 25 deg turned, dropped the tool in their fifth release, release_4: finger 2,
+# going with the cap, pressed 47-49 deg off the tool's axis by then, against 16-18 at the
+# first turn; see MARK_DRIFT)
 STALL = 0.2  # a turn ends when it turns less than this fraction of TURN_RATE ...
 STALL_S = 0.3  # s, ... over this long
 ALIGNED_DEG = 3.0
@@ -418,13 +432,34 @@ def palm_turn_twist(axis_P, centre_P, rate: float) -> np.ndarray:
     return np.concatenate([rate * a, rate * cross3(c, a)])
 
 
+def is_oblique(hang_tilt: float) -> bool:
+    """Whether a pinch is oblique: the tool hangs from it more than ``OBLIQUE_HANG_DEG`` from
+    vertical (``hang_tilt``, rad, the pregrasp's prediction; NaN: none predicted)."""
+    return bool(np.isfinite(hang_tilt) and hang_tilt > np.deg2rad(OBLIQUE_HANG_DEG))
+
+
 def palm_turn_depth(hang_tilt: float) -> float:
     """The pinch's reference penetration while the palm turns about the pinch axis: the
-    loosest (the tool keeps hanging while the hand turns about it), or ``SWING_DEPTH`` for a
-    pinch from which the tool hangs more than ``OBLIQUE_HANG_DEG`` from vertical
-    (``hang_tilt``, rad, the pregrasp's prediction; NaN: none predicted)."""
-    oblique = bool(np.isfinite(hang_tilt) and hang_tilt > np.deg2rad(OBLIQUE_HANG_DEG))
-    return SWING_DEPTH if oblique else LOOSEST_DEPTH
+    loosest (the tool keeps hanging while the hand turns about it), or ``SWING_DEPTH`` for an
+    oblique pinch (:func:`is_oblique` of ``hang_tilt``)."""
+    return SWING_DEPTH if is_oblique(hang_tilt) else LOOSEST_DEPTH
+
+
+@dataclass(frozen=True)
+class WieldStyle:
+    """How fingers 1 and 3 wield the tool: the turn's pinch (reference penetration, m) and how
+    far back against the turns' sense the first regrasp puts them (rad)."""
+
+    turn_depth: float = TURN_DEPTH
+    regrasp_back: float = float(np.deg2rad(REGRASP_BACK_DEG))
+
+
+def wield_style(hang_tilt: float) -> WieldStyle:
+    """The default :class:`WieldStyle`, or for an oblique pinch (:func:`is_oblique` of
+    ``hang_tilt``) a softer turn and a first regrasp further back (``OBLIQUE_*``)."""
+    if is_oblique(hang_tilt):
+        return WieldStyle(OBLIQUE_TURN_DEPTH, float(np.deg2rad(OBLIQUE_REGRASP_BACK_DEG)))
+    return WieldStyle()
 
 
 def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
@@ -490,17 +525,19 @@ def timeline(config: HandConfig, sd: ScrewdriverSpec, R_WP: np.ndarray,
     # The wield starts with a regrasp to opposite places (a turn in a pinch ~140 deg apart
     # tilts and lifts the tool, and turned it the wrong way on wuji). (Fingers 1 and 3
     # sliding there in contact instead tilted the upright tool: wuji 0.4 -> 5.2 deg.)
-    wield = regrasp_phases("0", to_mark=False)
+    style = wield_style(hang_tilt)
+    wield = regrasp_phases("0", to_mark=False, style=style)
     for i in range(1, CYCLES + 1):
-        wield += wield_cycle(str(i), last=i == CYCLES)
+        wield += wield_cycle(str(i), last=i == CYCLES, style=style)
     fallen = lambda o: tilt(o) > np.deg2rad(FALLEN_DEG)  # noqa: E731
     return Timeline(phases + wield, abort=fallen, abort_from="approach_2",
                     abort_name=f"the tool fell (more than {FALLEN_DEG:g} deg from vertical)")
 
 
-def wield_cycle(tag: str, last: bool) -> list[Phase]:
-    """Turn (fingers 1 and 3 roll the tool about its z, finger 2 pressing and going with the
-    cap, :data:`FOLLOW`), then :func:`regrasp_phases` back to the pinch's joints at the
+def wield_cycle(tag: str, last: bool, style: WieldStyle = WieldStyle()) -> list[Phase]:
+    """Turn (fingers 1 and 3 roll the tool about its z in the pinch of ``style``, finger 2
+    pressing and going with the cap, :data:`FOLLOW`; the first turn, ``tag`` "1", marks
+    finger 2's joints too), then :func:`regrasp_phases` back to the pinch's joints at the
     turn's start; the last cycle ends holding."""
     turn = np.zeros(6)
     turn[2] = TURN_RATE
@@ -508,8 +545,11 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
 
     def turned(o: Observation) -> bool:
         az = float(np.arctan2(o.object_pose[1, 0], o.object_pose[0, 0]))
+        err = antipodal_error(o)
         if o.t_phase <= 1e-9 or "turn" not in memo:
             memo["turn"] = az
+            memo["apart"] = max(np.deg2rad(APART_DEG), (abs(err) if err is not None else 0.0)
+                                + np.deg2rad(APART_BEYOND_DEG))
         memo["turned"] = _wrapped(az - memo["turn"])
         # A turn also ends when it stalls (a pinching finger at a joint limit, or slipping):
         # less than STALL of the reference rate over the last STALL_S.
@@ -523,9 +563,10 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
                    and hist[-1][1] - hist[0][1] < STALL * abs(TURN_RATE) * STALL_S)
         # The contacts roll around the handle as it turns, and not alike on every hand:
         # the turn also ends when they come too far from opposite (the pinch would squeeze
-        # the tool out sideways; measured on wuji at ~70 deg apart).
-        err = antipodal_error(o)
-        apart = err is not None and o.t_phase > 0.1 and abs(err) > np.deg2rad(APART_DEG)
+        # the tool out sideways; measured on wuji at ~70 deg apart): APART_DEG, or
+        # APART_BEYOND_DEG further than at the start (orca_v2's turns start 30-48 deg apart,
+        # and at 45 some ended at once).
+        apart = err is not None and o.t_phase > 0.1 and abs(err) > memo["apart"]
         reached = abs(memo["turned"]) >= np.deg2rad(TURN_DEG)
         if reached or apart or stalled:  # why the turn ended, for the run's report
             turn_phase.memo["ended"] = ("turned" if reached else "apart" if apart
@@ -535,14 +576,16 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
 
     # Each turn marks its start, where the following retract goes back to. (Keeping the first
     # turn's mark for every retract instead: custom_b 5 cycles, 132.7 deg, against 6, 149.8.)
-    grip = _pinch(TURN_DEPTH, zero=("roll",), settle=True, mark=True)
+    grip = _pinch(style.turn_depth, zero=("roll",), settle=True, mark=True)
+    f2 = FOLLOW_MARK if tag == "1" else FOLLOW
     turn_phase = Steered(
-        f"turn_{tag}", _cmd(grip, FOLLOW, object_twist=turn), 2.5, until=turned,
+        f"turn_{tag}", _cmd(grip, f2, object_twist=turn), 2.5, until=turned,
         until_name=f"{TURN_DEG} deg about the long axis, fingers 1 and 3 more than "
-        f"{APART_DEG} deg from opposite, or stalled",
-        steer=lambda o, ph: _cmd(grip, FOLLOW, object_twist=turn_twist(o, TURN_RATE)))
+        f"{APART_DEG} deg from opposite (or {APART_BEYOND_DEG} deg more than at the start), "
+        "or stalled",
+        steer=lambda o, ph: _cmd(grip, f2, object_twist=turn_twist(o, TURN_RATE)))
     phases: list[Phase] = [turn_phase]
-    held = _pinch(TURN_DEPTH)
+    held = _pinch(style.turn_depth)
     if last:
         phases.append(Phase("hold", _cmd(held, PRESS), 0.5))
         return phases
@@ -553,7 +596,7 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
         until=lambda o: tilt(o) < np.deg2rad(UPRIGHT_DEG),
         until_name=f"within {UPRIGHT_DEG} deg of vertical",
         steer=lambda o, ph: _cmd(held, PRESS, palm_twist=upright_about_tip_twist(o))))
-    return phases + regrasp_phases(tag, to_mark=True)
+    return phases + regrasp_phases(tag, to_mark=True, style=style)
 
 
 # Fingers 1 and 3 going back, in joint space, to the pose they had when the turn started (the
@@ -562,26 +605,36 @@ def wield_cycle(tag: str, last: bool) -> list[Phase]:
 # its next turns stalled (2.4 and 1.8 deg of 25).
 TO_MARK = FingerCommand("hold", to_mark=True)
 MARK_TOL = 0.02  # rad
+# Finger 2 goes with the cap in the turns (FOLLOW), pressing off the axis (4-5 mm: it lands
+# where it can reach), so each turn takes it around the axis and changes its posture. Once it
+# is more than MARK_DRIFT (rad, any joint) from its joints when the first turn started, it
+# goes back to them (restore_*, RESTORE_TO_MARK: held, pressing) while fingers 1 and 3 grip
+# the tool again, before the next turn. orca_v2's index moved 0.5 rad in a turn (its turns:
+# 24.9, 24.9, 12.5, 23.2 deg without; 24.9, 25.0, 25.0, 18.6 with); custom_a's 0.06-0.12
+# rad in four turns, below MARK_DRIFT (restored after every turn, its third and fourth turns
+# stalled). Without it, custom_a and wuji dropped the tool in a fifth release: their fingers
+# 2 pressed 47-49 deg off the tool's axis by then.
+MARK_DRIFT = 0.2
+FOLLOW_MARK = replace(FOLLOW, mark=True)
+RESTORE_TO_MARK = FingerCommand("hold", force=PUSH_DEPTH, to_mark=True)
+RESTORE_S = 1.0  # s, at most
 UPRIGHT_DEG = 1.0
 # s, the retract lasts at least this long, finger 2 on the cap as in the turns (FOLLOW): the
 # released tool settles on finger 2 and the table before fingers 1 and 3 close again. (With
 # finger 2 as a pusher and no wait wuji's tool fell in its third release: 2 cycles, 49.9 deg.)
 RETRACT_MIN_S = 0.8
-# deg, the first regrasp's places (made opposite) this far back against the turns' sense from
-# where fingers 1 and 3 let go: from the places themselves wuji's first three turns stalled at
-# 3-4 deg each (its later ones turned 21-24); from 15 deg back they turn 25 each
-REGRASP_BACK_DEG = 15.0
 SEAT_S = 1.0  # s, at most, the palm setting the gripped tool back on the table (seat_steer)
 
 
-def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
+def regrasp_phases(tag: str, to_mark: bool, style: WieldStyle = WieldStyle()) -> list[Phase]:
     """Fingers 1 and 3 ease the pinch and let go (finger 2 holds the tool down on its cap,
     going with it, :data:`FOLLOW`: as a pusher it followed its own contact normal and
     custom_b's, on the cap's rounded rim, pushed the freed tool over),
     go back (``to_mark``: to their joints when the turn started, :data:`TO_MARK`; else
-    around the handle to opposite places, :func:`retract_targets` of where they let go),
-    close and pinch again, and set the tool back on the table if the pinch lifted it
-    (:func:`seat_steer`)."""
+    around the handle to opposite places, :func:`retract_targets` of where they let go,
+    ``style.regrasp_back`` back), close and pinch again (at ``style.turn_depth``), finger 2
+    goes back to its mark if it drifted (``to_mark`` only, :data:`MARK_DRIFT`), and the palm
+    sets the tool back on the table if the pinch lifted it (:func:`seat_steer`)."""
     memo: dict = {}
     both_touch = lambda o: o.t_phase > 0.1 and all(o.in_contact[k] for k in PAIR)  # noqa: E731
     both_clear = lambda o: all(o.distances[k] > 0.004 for k in PAIR)  # noqa: E731
@@ -596,14 +649,22 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
     else:
         back = Steered(f"retract_{tag}", _cmd(None, PRESS), 2.5, until=at_targets(memo),
                        until_name="fingers 1 and 3 back at their places around the tool, made "
-                       "opposite", steer=retract_to_steer(memo, back=np.deg2rad(REGRASP_BACK_DEG)))
+                       "opposite", steer=retract_to_steer(memo, back=style.regrasp_back))
+    depth = style.turn_depth
+
     def ease(o: Observation, ph: Phase) -> Command:
         a = min(1.0, o.t_phase / EASE_S)
-        return _cmd(_pinch(TURN_DEPTH + a * (EASED_DEPTH - TURN_DEPTH), zero=("roll",),
+        return _cmd(_pinch(depth + a * (EASED_DEPTH - depth), zero=("roll",),
                            settle=True), PRESS)
 
+    restore = []
+    if to_mark:
+        restore = [Phase(f"restore_{tag}", _cmd(_pinch(depth), RESTORE_TO_MARK), RESTORE_S,
+                         until=restored,
+                         until_name=f"finger 2 within {MARK_DRIFT} rad of its joints when the "
+                         f"first turn started, or back there (within {MARK_TOL} rad)")]
     return [
-        Steered(f"ease_{tag}", _cmd(_pinch(TURN_DEPTH, settle=True), PRESS), EASE_S,
+        Steered(f"ease_{tag}", _cmd(_pinch(depth, settle=True), PRESS), EASE_S,
                 steer=ease),
         Phase(f"release_{tag}", Command(fingers={
             **{k: LET_GO for k in PAIR}, PUSHER: FOLLOW}), 0.6, until=both_clear,
@@ -613,24 +674,38 @@ def regrasp_phases(tag: str, to_mark: bool) -> list[Phase]:
               until_name="fingers 1 and 3 near"),
         Phase(f"regrasp_{tag}", _cmd(_pinch(LOOSE_DEPTH), PRESS), 0.8, until=both_touch,
               until_name="fingers 1 and 3 in contact"),
-        Phase(f"tighten_{tag}", _cmd(_pinch(TURN_DEPTH), PRESS), 0.3),
-        Steered(f"seat_{tag}", _cmd(_pinch(TURN_DEPTH), PRESS), SEAT_S,
+        Phase(f"tighten_{tag}", _cmd(_pinch(depth), PRESS), 0.3),
+        *restore,
+        Steered(f"seat_{tag}", _cmd(_pinch(depth), PRESS), SEAT_S,
                 until=lambda o: tip_height(o) < TIP_CONTACT,
-                until_name="tip on the table", steer=seat_steer),
+                until_name="tip on the table",
+                steer=lambda o, ph: seat_steer(o, ph, depth)),
     ]
 
 
-def seat_steer(o: Observation, ph: Phase) -> Command:
-    """The tool gripped again, the palm sets it back on the table before the turn: down at
-    ``TIP_GAIN`` times the tip's height (at most ``DESCEND_SPEED``) while turning it upright
-    about its tip (:func:`upright_about_tip_twist`). A pinch closing on the handle can lift
-    the tool: custom_a's ``tighten_2`` lifted the tip 11.7 mm and tilted it to 18.7 deg, and
-    the tool fell from that height in the next release."""
+def restored(o: Observation) -> bool:
+    """The event of a ``restore_*`` phase: at its start, finger 2 is within
+    :data:`MARK_DRIFT` of its mark (then the phase is skipped); later, within
+    :data:`MARK_TOL` of it (after 0.1 s)."""
+    err = o.extra.get(f"mark_error_{PUSHER}")
+    if err is None:  # (no mark: nothing to go back to)
+        return True
+    if o.t_phase <= 1e-9:
+        return err < MARK_DRIFT
+    return o.t_phase > 0.1 and err < MARK_TOL
+
+
+def seat_steer(o: Observation, ph: Phase, depth: float = TURN_DEPTH) -> Command:
+    """The tool gripped again (pinch ``depth``), the palm sets it back on the table before the
+    turn: down at ``TIP_GAIN`` times the tip's height (at most ``DESCEND_SPEED``) while turning
+    it upright about its tip (:func:`upright_about_tip_twist`). A pinch closing on the handle
+    can lift the tool: custom_a's ``tighten_2`` lifted the tip 11.7 mm and tilted it to 18.7
+    deg, and the tool fell from that height in the next release."""
     V = upright_about_tip_twist(o)
     if o.palm_pose is not None:
         vz = -min(TIP_GAIN * max(tip_height(o), 0.0), DESCEND_SPEED)
         V[3:] += o.palm_pose[:3, :3].T @ np.array([0.0, 0.0, vz])
-    return _cmd(_pinch(TURN_DEPTH), PRESS, palm_twist=V)
+    return _cmd(_pinch(depth), PRESS, palm_twist=V)
 
 
 # ---------------------------------------------------------------------- run and metrics
