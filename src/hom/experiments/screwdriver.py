@@ -24,14 +24,16 @@ The same weights and gains as the other experiments; every phase change is an ev
 * **wield**: finger 2 presses the tool against the table through the cap's flat top;
   fingers 1 and 3 first regrasp at opposite places around the handle, ``REGRASP_BACK_DEG``
   back against the turns' sense (ease, let go, slide around it, close:
-  :func:`retract_targets`), then turn the tool about its long axis
+  :func:`retract_targets`; an oblique pinch goes further back and turns in a softer pinch,
+  :func:`wield_style`), then turn the tool about its long axis
   (object body ``w_z`` reference, with corrections that keep it upright and on the table,
   :func:`turn_twist`) while finger 2, pressing, goes with the cap (:data:`FOLLOW`), until
   the turn reaches ``TURN_DEG`` (or stalls); they ease the pinch and let go, go back in
   joint space to their pose when that turn started (:data:`TO_MARK`), close and pinch
-  again (the palm setting the tool back on the table if the pinch lifted it,
-  :func:`seat_steer`), and turn again: ``CYCLES`` turns. Between a turn and the release
-  the palm, the tool still gripped, sets it upright about its tip
+  again (finger 2 going back to its joints of the first turn once it has drifted
+  ``MARK_DRIFT`` from them, :func:`restored`; the palm setting the tool back on the table if
+  the pinch lifted it, :func:`seat_steer`), and turn again: ``CYCLES`` turns. Between a
+  turn and the release the palm, the tool still gripped, sets it upright about its tip
   (:func:`upright_about_tip_twist`).
 
 From finger 2's approach on, a tool more than ``FALLEN_DEG`` from vertical has fallen: the
@@ -122,7 +124,7 @@ APART_DEG = 45.0  # a turn also ends when fingers 1 and 3 are this far from oppo
 APART_BEYOND_DEG = 10.0  # ... or this much further from it than when it started, if later
 CYCLES = 4  # turns (the paper: "repeated multiple times"; the issue asks for 3; at 6 custom_a
 # and wuji, 4 x 25 deg turned, dropped the tool in their fifth release, release_4: finger 2,
-# going with the cap, pressed 47-49 deg off the tool's axis by then, against 16-18 at the
+# going with the cap, pressed 48-49 deg off the tool's axis by then, against 16-18 at the
 # first turn; see MARK_DRIFT)
 STALL = 0.2  # a turn ends when it turns less than this fraction of TURN_RATE ...
 STALL_S = 0.3  # s, ... over this long
@@ -609,11 +611,11 @@ MARK_TOL = 0.02  # rad
 # where it can reach), so each turn takes it around the axis and changes its posture. Once it
 # is more than MARK_DRIFT (rad, any joint) from its joints when the first turn started, it
 # goes back to them (restore_*, RESTORE_TO_MARK: held, pressing) while fingers 1 and 3 grip
-# the tool again, before the next turn. orca_v2's index moved 0.5 rad in a turn (its turns:
+# the tool again, before the next turn. orca_v2's index moved 0.54 rad in a turn (its turns:
 # 24.9, 24.9, 12.5, 23.2 deg without; 24.9, 25.0, 25.0, 18.6 with); custom_a's 0.06-0.12
 # rad in four turns, below MARK_DRIFT (restored after every turn, its third and fourth turns
 # stalled). Without it, custom_a and wuji dropped the tool in a fifth release: their fingers
-# 2 pressed 47-49 deg off the tool's axis by then.
+# 2 pressed 48-49 deg off the tool's axis by then.
 MARK_DRIFT = 0.2
 FOLLOW_MARK = replace(FOLLOW, mark=True)
 RESTORE_TO_MARK = FingerCommand("hold", force=PUSH_DEPTH, to_mark=True)
