@@ -140,7 +140,7 @@ def test_orca_v2_loads_the_screwdriver_and_keeps_it_through_the_wield(orca_full)
     assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
     assert not m["dropped"] and m["stopped"] is None, m
     assert set(m["turns"]) == {f"turn_{i}" for i in range(1, S.CYCLES + 1)}
-    restores = {p["phase"]: p["t_end"] - p["t_start"] for p in m["phases"]
+    restores = {p["phase"]: p["t"][1] - p["t"][0] for p in m["phases"]
                 if p["phase"].startswith("restore_")}
     assert len(restores) == S.CYCLES - 1 and min(restores.values()) > 0.1, restores
     stalled = [v for v in m["turns"].values() if v["ended"] == "stalled"]
