@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -43,8 +45,10 @@ def _vendor_run(tmp_path_factory, hand: str):
     """The screwdriver run on a vendor hand (skipped without the hand data) and its folder."""
     from conftest import vendor_hands_dir
 
-    if vendor_hands_dir() is None:
+    d = vendor_hands_dir()
+    if d is None:
         pytest.skip("vendor hand data not found (HOM_HAND_PATH)")
+    os.environ.setdefault("HOM_HAND_PATH", str(d))  # as the hands_dir fixture does
     out = tmp_path_factory.mktemp(f"screwdriver-{hand}")
     return S.run(load_hand(hand), out, progress=False), out
 
