@@ -41,16 +41,32 @@ def test_wuji_picks_the_screwdriver_off_its_rest(hands_dir):
     assert np.isfinite(end.q).all()
 
 
+def _assert_issue_checks(res) -> None:
+    """Issue 8's checks on a run's result, and finger 2 still on the cap at the end of every
+    release (at least three)."""
+    m = res.metrics
+    assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
+    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
+    assert res.success
+    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
+    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
+
+
+def _run(tmp_path_factory, hand: str):
+    """The screwdriver run on ``hand`` and its folder."""
+    out = tmp_path_factory.mktemp(f"screwdriver-{hand}")
+    return S.run(load_hand(hand), out, progress=False), out
+
+
 def _vendor_run(tmp_path_factory, hand: str):
-    """The screwdriver run on a vendor hand (skipped without the hand data) and its folder."""
+    """:func:`_run` on a vendor hand (skipped without the hand data)."""
     from conftest import vendor_hands_dir
 
     d = vendor_hands_dir()
     if d is None:
         pytest.skip("vendor hand data not found (HOM_HAND_PATH)")
     os.environ.setdefault("HOM_HAND_PATH", str(d))  # as the hands_dir fixture does
-    out = tmp_path_factory.mktemp(f"screwdriver-{hand}")
-    return S.run(load_hand(hand), out, progress=False), out
+    return _run(tmp_path_factory, hand)
 
 
 @pytest.fixture(scope="module")
@@ -76,18 +92,12 @@ def test_wuji_screwdriver_meets_the_issue_checks(wuji_full):
     """Issue 8's checks on wuji (measured 0.03 deg, 1.0, 4 cycles, 99.9 deg), finger 2 on the
     cap at the end of every release."""
     res, _ = wuji_full
-    m = res.metrics
-    assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
-    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
-    assert res.success
-    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
-    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
+    _assert_issue_checks(res)
 
 
 @pytest.fixture(scope="module")
 def custom_a_full(tmp_path_factory):
-    out = tmp_path_factory.mktemp("screwdriver-custom_a")
-    return S.run(load_hand("custom_a"), out, progress=False), out
+    return _run(tmp_path_factory, "custom_a")
 
 
 @pytest.mark.slow
@@ -96,18 +106,13 @@ def test_custom_a_screwdriver_meets_the_issue_checks(custom_a_full):
     4 cycles, 99.9 deg), finger 2 pressing the cap whenever fingers 1 and 3 have let go."""
     res, out = custom_a_full
     m = res.metrics
-    assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
-    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
-    assert res.success
-    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
-    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
+    _assert_issue_checks(res)
     assert m["pregrasp"]["hang_tilt_deg"] < 10.0  # the level pinch axis
 
 
 @pytest.fixture(scope="module")
 def custom_b_full(tmp_path_factory):
-    out = tmp_path_factory.mktemp("screwdriver-custom_b")
-    return S.run(load_hand("custom_b"), out, progress=False), out
+    return _run(tmp_path_factory, "custom_b")
 
 
 @pytest.mark.slow
@@ -119,11 +124,7 @@ def test_custom_b_screwdriver_meets_the_issue_checks(custom_b_full):
     res, _ = custom_b_full
     m = res.metrics
     assert m["pregrasp"]["cap_offset_mm"] < 3.0, m["pregrasp"]
-    assert m["picked"] and m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
-    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
-    assert res.success
-    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
-    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
+    _assert_issue_checks(res)
 
 
 @pytest.fixture(scope="module")
@@ -156,9 +157,4 @@ def test_orca_v2_screwdriver_meets_the_issue_checks(orca_full):
     """Issue 8's checks on orca_v2 (measured 1.29 deg, 1.0, 4 cycles, 93.5 deg): its oblique
     pinch turns at OBLIQUE_TURN_DEPTH after a first regrasp OBLIQUE_REGRASP_BACK_DEG back."""
     res, _ = orca_full
-    m = res.metrics
-    assert m["loaded_tilt_deg"] <= 10.0 and m["tip_on_table"] >= 0.9, m
-    assert m["turn_cycles"] >= 3 and m["turned_deg"] >= 90.0 and not m["dropped"], m
-    assert res.success
-    released = [p for p in m["phases"] if p["phase"].startswith("release_")]
-    assert len(released) >= 3 and all(p["contact"]["2"] for p in released), released
+    _assert_issue_checks(res)
