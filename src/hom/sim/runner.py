@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -114,15 +115,21 @@ def build_run(config: HandConfig, timeline: Timeline, *, obj: ObjectSpec | None 
 
 def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
             on_chunk=None, chunk: float = 0.1) -> float:
-    """Simulate until ``t_end`` or the timeline's end; return the wall time spent."""
+    """Simulate until ``t_end`` or the timeline's end; return the wall time spent.
+
+    With ``HOM_PROGRESS_FILE`` set (by :mod:`hom.sweep`, which runs hands side by side),
+    every chunk also writes ``"<simulated time> <t_end>"`` to that file."""
     sim = run.simulator
     t0 = time.perf_counter()
     show = progress and sys.stderr.isatty()
+    progress_file = os.environ.get("HOM_PROGRESS_FILE")
     while sim.get_context().get_time() < t_end - 1e-9:
         t_next = min(t_end, sim.get_context().get_time() + chunk)
         sim.AdvanceTo(t_next)
         if on_chunk is not None:
             on_chunk(run)
+        if progress_file:
+            _write_progress(progress_file, t_next, t_end)
         if show:
             frac = t_next / t_end
             bar = "#" * int(30 * frac)
@@ -134,6 +141,17 @@ def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
     if show:
         sys.stderr.write("\n")
     return time.perf_counter() - t0
+
+
+def _write_progress(path: str, t: float, t_end: float) -> None:
+    """One line, moved into place whole so that a reader never sees half of it."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    try:
+        with open(tmp, "w") as f:
+            f.write(f"{t:.3f} {t_end:.3f}\n")
+        os.replace(tmp, path)
+    except OSError:
+        pass  # progress is a courtesy: a full disk or a removed folder must not stop the run
 
 
 def _align_object(sim: SceneInfo, root_ctx, pair: tuple[int, int], obj: ObjectSpec) -> None:

@@ -1,0 +1,69 @@
+"""Hands run side by side (``hom run --hand all --jobs N``): one process per hand, each the
+same run as alone; a bad hand reports its error and the others still finish."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hom.errors import HomError
+from hom.sweep import child_command, parse_jobs, run_hands, usable_cpus
+
+
+def test_parse_jobs():
+    assert parse_jobs("auto", 4) == min(usable_cpus(), 4)
+    assert parse_jobs("auto", 1) == 1
+    assert parse_jobs("3", 8) == 3
+    assert parse_jobs("8", 2) == 2  # never more processes than runs
+    for bad in ("0", "-1", "two", "1.5"):
+        with pytest.raises(HomError, match="--jobs"):
+            parse_jobs(bad, 4)
+
+
+def test_child_command_is_one_quiet_hom_run(tmp_path: Path):
+    cmd = child_command("free-motion", "wuji", tmp_path / "wuji", ["/a", "/b"], profile=True)
+    assert cmd[:3] == [sys.executable, "-m", "hom.cli"]
+    assert cmd[3:7] == ["--hand-path", "/a", "--hand-path", "/b"]
+    assert cmd[7:] == ["run", "free-motion", "--hand", "wuji", "--out", str(tmp_path / "wuji"),
+                       "--quiet", "--profile"]
+
+
+def test_side_by_side_runs_match_a_run_alone_and_report_errors(tmp_path: Path, capsys):
+    """Two children at once: custom_a's free motion (the same trajectory, to the bit, as the
+    run in this process) and an unknown hand (exit code 2, its one-line error reported)."""
+    from hom.experiments import free_motion
+    from hom.hands.search import load_hand
+
+    runs = run_hands("free-motion", ["custom_a", "no_such_hand"], tmp_path / "sweep", 2,
+                     status=True)
+    out, err = capsys.readouterr()
+    ok, bad = runs
+    assert (ok.hand, ok.rc) == ("custom_a", 0)
+    assert (bad.hand, bad.rc) == ("no_such_hand", 2)
+    assert "custom_a: success=True" in out
+    assert "no_such_hand: the run ended with exit code 2" in err
+    assert "unknown hand 'no_such_hand'" in err
+    assert "Traceback" not in out + err
+    assert "success=True" in ok.log.read_text()  # the child's own output is kept
+    assert not ok.progress_file.exists()
+    assert (ok.out / "result.json").is_file()
+
+    alone = free_motion.run(load_hand("custom_a"), tmp_path / "alone", progress=False)
+    assert alone.success
+    a = np.load(tmp_path / "alone" / "trajectory.npz")
+    b = np.load(ok.out / "trajectory.npz")
+    for k in a.files:
+        assert np.array_equal(a[k], b[k]), k
+
+
+def test_cli_rejects_bad_jobs():
+    p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
+                        "custom_a", "--jobs", "none"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert "--jobs 'none'" in p.stderr
