@@ -261,6 +261,34 @@ def test_convex_parts_come_from_the_cache(parts):
         np.testing.assert_array_equal(Fa, Fb)
 
 
+def test_contact_parts_keep_the_surface_within_their_tolerance(parts):
+    """Drake's parts: the convex parts with fewer faces, every vertex of each original part
+    within ``contact_tolerance`` of its simplified hull (which lies inside the original)."""
+    from hom.geometry.hull_simplify import distance_to_hull
+
+    assert SPEC.contact_tolerance == 0.0  # the experiments' default: the parts as they are
+    for (Vp, Fp), (Vc, Fc) in zip(parts, SPEC.contact_parts(), strict=True):
+        np.testing.assert_array_equal(Vp, Vc)
+        np.testing.assert_array_equal(Fp, Fc)
+    tol = 5e-5
+    simplified = ScrewdriverSpec(contact_tolerance=tol)
+    contact = simplified.contact_parts()
+    assert len(contact) == len(parts)
+    faces = [0, 0]
+    for (Vp, Fp), (Vc, Fc) in zip(parts, contact, strict=True):
+        assert distance_to_hull(Vp, Vc).max() <= tol + 1e-12
+        assert distance_to_hull(Vc, Vp).max() <= 1e-12  # inside: a subset of the vertices
+        tm = trimesh.Trimesh(Vc, Fc, process=False)
+        assert tm.is_watertight and tm.is_convex and tm.volume > 0
+        assert tm.area_faces.min() > 1e-9
+        faces[0] += len(Fp)
+        faces[1] += len(Fc)
+    print(f"\ncontact parts: {faces[0]} -> {faces[1]} faces at {tol * 1e6:.0f} um")
+    assert faces[1] < 0.8 * faces[0]
+    assert simplified.geometry_key() != SPEC.geometry_key()
+    assert simplified.part_is_steel() == SPEC.part_is_steel()
+
+
 # ---------------------------------------------------------------- poses, dict, errors
 
 
@@ -307,6 +335,8 @@ def test_to_dict_round_trips():
     ({"shaft_insert_length": 0.07}, "shaft_insert_length"),
     ({"steel_density": float("nan")}, "steel_density"),
     ({"name": ""}, "name"),
+    ({"contact_tolerance": -1e-5}, "contact_tolerance"),
+    ({"contact_tolerance": float("nan")}, "contact_tolerance"),
 ])
 def test_bad_parameters_name_the_parameter(kwargs, param):
     with pytest.raises(HomError, match=f"ScrewdriverSpec.{param}:"):
@@ -342,6 +372,9 @@ def test_register_and_drop_on_the_table(parts, tmp_path):
     plant.Finalize()
     assert len(ids) == len(parts)
     inspector = sg.model_inspector()
+    for gid, (Vc, _) in zip(ids, SPEC.contact_parts(), strict=True):  # the contact parts
+        path = inspector.GetShape(gid).source().path()
+        assert sum(ln.startswith("v ") for ln in open(path)) == len(Vc)
     for gid, steel in zip(ids, SPEC.part_is_steel(), strict=True):
         assert isinstance(inspector.GetShape(gid), Convex)
         props = inspector.GetProximityProperties(gid)

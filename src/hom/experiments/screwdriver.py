@@ -146,6 +146,14 @@ def spec() -> OnRest:
     return OnRest(ScrewdriverSpec(), height=REST_HEIGHT)
 
 
+def planning_spec(sd: OnRest) -> OnRest:
+    """The tool as the pregrasp search sees it: its CoACD convex parts as they are
+    (``contact_tolerance`` 0), whatever parts the plant touches. The search's optimum moves
+    with any change of the geometry it queries (at 50 um, custom_b's palm turn went from 32
+    to 11 degrees), so a tool simplified for speed keeps the pregrasp of the exact one."""
+    return replace(sd, tool=replace(sd.tool, contact_tolerance=0.0))
+
+
 def request(sd) -> ToolPinchRequest:
     return ToolPinchRequest(pair=PAIR, station=sd.length - STATION_FROM_BACK,
                             diametral=DIAMETRAL, level=LEVEL, cap_finger=PUSHER, cap_hover=CAP_WAIT,
@@ -718,7 +726,7 @@ def prepare(config: HandConfig, hand_path=None):
     from pydrake.math import RigidTransform, RollPitchYaw
 
     sd = spec()
-    tp = tool_pregrasp(config, sd, request(sd), hand_path)
+    tp = tool_pregrasp(config, planning_spec(sd), request(sd), hand_path)
     X_OP = RigidTransform(RollPitchYaw(tp.pregrasp.palm_rpy), tp.pregrasp.palm_xyz)
     R_WP = sd.rest_pose(0.0).multiply(X_OP).rotation().matrix()
     cfg = replace(config, pregrasp=tp.pregrasp)

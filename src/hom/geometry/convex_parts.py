@@ -170,11 +170,21 @@ def convex_decomposition(
         return cached
     cache_stats.misses += 1
     parts = _run_coacd(V, F, params)
+    write_parts(path, parts)
+    return parts
+
+
+def write_parts(path, parts: list[Part]) -> None:
+    """Store convex parts as one ``.npz`` (no pickle), atomically (:func:`_load` reads it)."""
     arrays = {"count": np.array(len(parts))}
     for i, (Vi, Fi) in enumerate(parts):
         arrays[f"V{i}"], arrays[f"F{i}"] = Vi, Fi
     write_atomic(path, lambda tmp: np.savez(tmp, **arrays), suffix=".npz")
-    return parts
+
+
+def read_parts(path) -> list[Part] | None:
+    """The parts :func:`write_parts` stored at ``path``, or None (missing or broken)."""
+    return _load(path)
 
 
 def _load(path) -> list[Part] | None:

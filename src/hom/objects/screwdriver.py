@@ -107,6 +107,13 @@ class ScrewdriverSpec:
     coacd_threshold: float = 0.02  # CoACD concavity threshold (fraction of the size)
     max_parts: int = -1  # CoACD's limit on the number of parts (-1: none)
     part_aspect: float = 2.0  # convex parts are cut to at most this length / width
+    # Drake's contact parts: the convex parts with the vertices their shape does not need
+    # dropped, the surface kept within this distance (hom.geometry.hull_simplify); 0 (the
+    # default) keeps the CoACD hulls as they are. Fewer faces make fewer contact polygons and
+    # a cheaper plant step (the screwdriver's: 1.15x at 20 um, 1.4x at 50 um), but a coarser
+    # contact patch (one SAP quadrature point per polygon): at 20 and 50 um three of the four
+    # hands failed the screwdriver's checks (README, "Speed"), so the experiments keep 0.
+    contact_tolerance: float = 0.0  # m
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -150,6 +157,17 @@ class ScrewdriverSpec:
         parts = convex_decomposition(V, F, threshold=self.coacd_threshold,
                                      max_parts=self.max_parts)
         return split_long_parts(parts, self.part_aspect, axis=(0.0, 0.0, 1.0))
+
+    def contact_parts(self) -> list[tuple[Array, Faces]]:
+        """The convex parts as Drake touches them: :meth:`convex_parts` simplified to
+        ``contact_tolerance`` (:func:`hom.geometry.hull_simplify.simplified_parts`)."""
+        return [(V.copy(), F.copy()) for V, F in self._contact_parts]
+
+    @cached_property
+    def _contact_parts(self) -> list[tuple[Array, Faces]]:
+        from hom.geometry.hull_simplify import simplified_parts
+
+        return simplified_parts(self._parts, float(self.contact_tolerance))
 
     def part_is_steel(self) -> list[bool]:
         """For each convex part: does it lie in front of the handle (blade and shaft)?"""
@@ -218,15 +236,17 @@ class ScrewdriverSpec:
         parameters alone miss a change in how the mesh is built."""
         return content_key("screwdriver-obj", VERSION, self._mesh.V.tobytes(),
                            self._mesh.F.tobytes(),
-                           *[p.tobytes() for part in self._parts for p in part])
+                           *[p.tobytes() for part in self._contact_parts for p in part])
 
     def _drake_files(self) -> dict:
         """OBJ files of the convex parts and of the visual mesh, in the user cache."""
         from hom.geometry.collision import write_obj
 
-        parts = self._parts
+        parts = self._contact_parts
         V, F = self._mesh.V, self._mesh.F
-        d = entry_dir("screwdriver", self.geometry_key())
+        d = entry_dir("screwdriver", content_key(
+            "screwdriver-drake", VERSION, self._mesh.V.tobytes(), self._mesh.F.tobytes(),
+            *[p.tobytes() for part in parts for p in part]))
         out: dict = {"parts": [], "visual": d / "visual.obj"}
         for i, (Vp, Fp) in enumerate(parts):
             path = d / f"part_{i:03d}.obj"
@@ -286,7 +306,7 @@ def _validate(s: ScrewdriverSpec) -> None:
 
     for f in fields(s):
         v = getattr(s, f.name)
-        if f.name in ("name", "n_flutes", "max_parts"):
+        if f.name in ("name", "n_flutes", "max_parts", "contact_tolerance"):
             continue
         if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
             raise bad(f.name, f"must be a positive finite number, got {v!r}",
@@ -296,6 +316,10 @@ def _validate(s: ScrewdriverSpec) -> None:
     if not isinstance(s.n_flutes, int) or s.n_flutes < 0:
         raise bad("n_flutes", f"must be an integer >= 0, got {s.n_flutes!r}",
                   "use 0 for a smooth handle, or 6-8 flutes")
+    tol = s.contact_tolerance
+    if not isinstance(tol, int | float) or not math.isfinite(tol) or tol < 0:
+        raise bad("contact_tolerance", f"must be a finite distance >= 0, got {tol!r}",
+                  "give metres, e.g. 5e-5, or 0 to keep the convex parts as they are")
     if not isinstance(s.max_parts, int) or (s.max_parts < 1 and s.max_parts != -1):
         raise bad("max_parts", f"must be -1 (no limit) or >= 1, got {s.max_parts!r}",
                   "use -1 or a part count")
