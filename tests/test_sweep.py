@@ -67,3 +67,29 @@ def test_cli_rejects_bad_jobs():
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
     assert "--jobs 'none'" in p.stderr
+
+
+def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
+    """``--hand a,b --jobs 2``: both run, each into its folder, a summary of both, exit 0."""
+    import json
+
+    out = tmp_path / "fm"
+    p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
+                        "custom_a,custom_b", "--jobs", "2", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "2 hands, 2 at a time" in p.stdout
+    for h in ("custom_a", "custom_b"):
+        assert f"{h}: success=True" in p.stdout
+        assert (out / h / "result.json").is_file() and (out / h / "run.log").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert sorted(summary) == ["custom_a", "custom_b"]
+    assert all(r["success"] for r in summary.values())
+
+
+def test_cli_rejects_an_empty_hand_in_a_list():
+    p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
+                        "custom_a,,wuji"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert "an empty name" in p.stderr

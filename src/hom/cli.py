@@ -1,7 +1,7 @@
 """``hom``: the command line.
 
     hom hands                                   list hands and where each was found
-    hom run EXPERIMENT --hand NAME|all [--out DIR] [--jobs N]
+    hom run EXPERIMENT --hand NAME[,NAME...]|all [--out DIR] [--jobs N]
     hom hand pregrasp CONFIG                    (re)compute a config's pregrasp section
     hom hand init PATH --out hand.yaml          onboard a vendor's URDF/MJCF: write a config
     hom hand check CONFIG                       self-test a hand and print a report
@@ -54,10 +54,16 @@ def cmd_hands(args) -> int:
 
 
 def _hands(arg: str) -> list[str]:
+    """``--hand``: one name or config path, several joined by commas, or ``all`` (the
+    built-in hands whose descriptions are found)."""
     from hom.hands.search import builtin_hand_names, load_hand, locate_description
 
     if arg != "all":
-        return [arg]
+        hands = [h.strip() for h in arg.split(",")]
+        if not all(hands):
+            raise HomError(f"--hand {arg!r}: an empty name; give names or config paths "
+                           f"joined by commas, e.g. custom_a,wuji")
+        return list(dict.fromkeys(hands))  # each hand once, in the order given
     names = []
     for n in builtin_hand_names():
         loc = locate_description(load_hand(n))
@@ -78,11 +84,15 @@ def cmd_run(args) -> int:
     base = Path(args.out) if args.out else Path("results") / args.experiment
     all_ok, rows = True, []
     configs = [load_hand(h) for h in hands]  # validate every config before the first run
+    names = [c.name for c in configs]
+    if len(set(names)) != len(names):
+        raise HomError(f"two of the hands {hands} have the same name ({', '.join(names)}): "
+                       f"their results would share a folder; run them apart")
     from hom.sweep import parse_jobs
 
     jobs = parse_jobs(args.jobs, len(configs))
     if len(configs) > 1 and jobs > 1:
-        return _run_side_by_side(args.experiment, [c.name for c in configs], base, jobs, args)
+        return _run_side_by_side(args.experiment, hands, names, base, jobs, args)
     for cfg in configs:
         out = base if len(configs) == 1 else base / cfg.name
         res = exp.run(cfg, out, hand_path=args.hand_path, progress=not args.quiet)
@@ -103,8 +113,10 @@ def cmd_run(args) -> int:
     return 0 if all_ok else 1
 
 
-def _run_side_by_side(experiment: str, hands: list[str], base: Path, jobs: int, args) -> int:
-    """``hom run --hand all`` with ``--jobs`` > 1: one process per hand (:mod:`hom.sweep`)."""
+def _run_side_by_side(experiment: str, hands: list[str], names: list[str], base: Path,
+                      jobs: int, args) -> int:
+    """``hom run`` on several hands with ``--jobs`` > 1: one process per hand
+    (:mod:`hom.sweep`); ``hands`` as given (names or config paths), ``names`` theirs."""
     import time
 
     from hom.sweep import run_hands
@@ -112,20 +124,20 @@ def _run_side_by_side(experiment: str, hands: list[str], base: Path, jobs: int, 
     print(f"{experiment}: {len(hands)} hands, {jobs} at a time (--jobs 1: one after "
           f"another); each run's output is also in {base}/<hand>/run.log", flush=True)
     t0 = time.perf_counter()
-    runs = run_hands(experiment, hands, base, jobs, hand_path=args.hand_path,
+    runs = run_hands(experiment, hands, base, jobs, names=names, hand_path=args.hand_path,
                      profile=args.profile)
     summary = {}
     for r in runs:
         path = r.out / "result.json"
         if r.rc in (0, 1) and path.is_file():
-            summary[r.hand] = json.loads(path.read_text())
+            summary[r.name] = json.loads(path.read_text())
     base.mkdir(parents=True, exist_ok=True)
     (base / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(f"summary: {base / 'summary.json'} ({time.perf_counter() - t0:.0f} s wall for "
           f"{len(hands)} runs, {jobs} at a time)")
     errors = [r for r in runs if r.rc not in (0, 1)]
     if errors:
-        print(f"hom: error: the run of {', '.join(r.hand for r in errors)} did not finish; "
+        print(f"hom: error: the run of {', '.join(r.name for r in errors)} did not finish; "
               f"see the message above and its run.log", file=sys.stderr)
         return 2
     return 0 if all(r.rc == 0 for r in runs) else 1
@@ -220,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("hands", help="list the hands and where each was found")
     r = sub.add_parser("run", help="run an experiment headless and write its results")
     r.add_argument("experiment", help=f"one of: {', '.join(EXPERIMENTS)}")
-    r.add_argument("--hand", required=True, help="a hand name, a config path, or 'all'")
+    r.add_argument("--hand", required=True,
+                   help="a hand name or config path, several joined by commas, or 'all'")
     r.add_argument("--out", help="output folder (default results/EXPERIMENT)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--jobs", default="auto", metavar="N",

@@ -52,10 +52,12 @@ def parse_jobs(value: str, n_runs: int) -> int:
 
 @dataclass
 class HandRun:
-    """One hand's child run: where it writes, and how it ended."""
+    """One hand's child run: where it writes, and how it ended. ``hand`` is what the child
+    gets as ``--hand`` (a name or a config path); ``name`` labels it (its output folder)."""
 
     hand: str
     out: Path
+    name: str = ""
     proc: subprocess.Popen | None = None
     rc: int | None = None
     started: float = 0.0
@@ -92,16 +94,20 @@ def child_command(experiment: str, hand: str, out: Path, hand_path: list[str],
 
 
 def run_hands(experiment: str, hands: list[str], base: Path, jobs: int, *,
-              hand_path: list[str] = (), profile: bool = False,
-              status: bool | None = None) -> list[HandRun]:
-    """Run ``experiment`` on each of ``hands`` (names), ``jobs`` at a time, each into
-    ``base/<hand>``; print every run's output as it ends. Returns the runs in ``hands``'
-    order, with their exit codes (0 success, 1 failed its checks, 2 bad input, ...).
+              names: list[str] | None = None, hand_path: list[str] = (),
+              profile: bool = False, status: bool | None = None) -> list[HandRun]:
+    """Run ``experiment`` on each of ``hands`` (names or config paths), ``jobs`` at a time,
+    each into ``base/<name>`` (``names``: the hands' names, default ``hands``); print every
+    run's output as it ends. Returns the runs in ``hands``' order, with their exit codes (0
+    success, 1 failed its checks, 2 bad input, ...).
 
     ``status``: draw the one-line progress on stderr (default: when stderr is a terminal).
     On Ctrl-C the children are stopped before ``KeyboardInterrupt`` goes on."""
     show = sys.stderr.isatty() if status is None else status
-    runs = [HandRun(h, base / h) for h in hands]
+    names = list(names) if names is not None else list(hands)
+    if len(names) != len(hands):
+        raise ValueError(f"{len(hands)} hands but {len(names)} names")
+    runs = [HandRun(h, base / n, n) for h, n in zip(hands, names, strict=True)]
     pending, running = list(runs), []
     t0 = time.perf_counter()
     try:
@@ -170,7 +176,7 @@ def _report(r: HandRun) -> None:
             print(ln)
     else:
         why = [ln for ln in r.output if ln.startswith("hom: ")] or r.output[-5:]
-        print(f"{r.hand}: the run ended with exit code {r.rc} (log: {r.log})", file=sys.stderr)
+        print(f"{r.name}: the run ended with exit code {r.rc} (log: {r.log})", file=sys.stderr)
         for ln in why:
             print(f"  {ln}", file=sys.stderr)
     sys.stdout.flush()
@@ -182,6 +188,6 @@ def _status_line(experiment: str, runs: list[HandRun], running: list[HandRun],
     parts = []
     for r in running:
         p = r.progress()
-        parts.append(f"{r.hand} {p[0]:.1f}/{p[1]:.1f} s" if p else f"{r.hand} starting")
+        parts.append(f"{r.name} {p[0]:.1f}/{p[1]:.1f} s" if p else f"{r.name} starting")
     return (f"{experiment}: {done}/{len(runs)} done, {time.perf_counter() - t0:.0f} s | "
             + " | ".join(parts))

@@ -231,9 +231,10 @@ class ScrewdriverSpec:
         return ids
 
     def geometry_key(self) -> str:
-        """A content key of the geometry Drake and the estimator get: the mesh and its convex
-        parts. Caches of what is solved against the tool (its pregrasps) include it: the
-        parameters alone miss a change in how the mesh is built."""
+        """A content key of the geometry Drake and the estimator get: the mesh and its contact
+        parts (:meth:`contact_parts`; with ``contact_tolerance`` 0 the convex parts). Caches
+        of what is solved against the tool (its pregrasps) include it: the parameters alone
+        miss a change in how the mesh is built."""
         return content_key("screwdriver-obj", VERSION, self._mesh.V.tobytes(),
                            self._mesh.F.tobytes(),
                            *[p.tobytes() for part in self._contact_parts for p in part])
