@@ -93,3 +93,41 @@ def test_cli_rejects_an_empty_hand_in_a_list():
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
     assert "an empty name" in p.stderr
+
+
+def _processes_mentioning(text: str) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if text in (d / "cmdline").read_bytes().decode(errors="replace"):
+                    out.append(int(d.name))
+            except OSError:
+                pass
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the children")
+def test_sigterm_stops_the_children(tmp_path: Path):
+    """A terminated sweep leaves no run behind: the children are stopped, the exit code
+    says which signal, and a line says what was stopped."""
+    import signal
+    import time
+
+    out = tmp_path / "sweep"
+    parent = subprocess.Popen([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
+                               "custom_a,custom_b", "--jobs", "2", "--out", str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(_processes_mentioning(str(out / "custom"))) < 2:
+        time.sleep(0.2)
+    children = _processes_mentioning(str(out / "custom"))
+    assert len(children) == 2, "the two runs did not start"
+    parent.send_signal(signal.SIGTERM)
+    _, err = parent.communicate(timeout=60)
+    assert parent.returncode == 128 + signal.SIGTERM
+    assert "hom: stopping the runs of custom_a, custom_b" in err
+    assert "Traceback" not in err
+    time.sleep(0.5)
+    assert not [p for p in children if Path(f"/proc/{p}").exists()
+                and "hom.cli" in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]

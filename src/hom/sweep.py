@@ -17,8 +17,10 @@ line from them. A child's output (its result line, notes and profile) goes to
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,7 +104,8 @@ def run_hands(experiment: str, hands: list[str], base: Path, jobs: int, *,
     success, 1 failed its checks, 2 bad input, ...).
 
     ``status``: draw the one-line progress on stderr (default: when stderr is a terminal).
-    On Ctrl-C the children are stopped before ``KeyboardInterrupt`` goes on."""
+    On Ctrl-C, SIGTERM or SIGHUP the children are stopped before the exception
+    (``KeyboardInterrupt``, ``SystemExit``) goes on."""
     show = sys.stderr.isatty() if status is None else status
     names = list(names) if names is not None else list(hands)
     if len(names) != len(hands):
@@ -110,6 +113,7 @@ def run_hands(experiment: str, hands: list[str], base: Path, jobs: int, *,
     runs = [HandRun(h, base / n, n) for h, n in zip(hands, names, strict=True)]
     pending, running = list(runs), []
     t0 = time.perf_counter()
+    restore = _exit_on_termination()
     try:
         while pending or running:
             while pending and len(running) < jobs:
@@ -125,6 +129,9 @@ def run_hands(experiment: str, hands: list[str], base: Path, jobs: int, *,
                 sys.stderr.write("\r\033[K" + _status_line(experiment, runs, running, t0))
                 sys.stderr.flush()
     except BaseException:
+        if running:
+            print(f"hom: stopping the runs of {', '.join(r.name for r in running)} (their "
+                  f"logs stay in {running[0].out.parent})", file=sys.stderr)
         for r in running:
             r.proc.terminate()
         for r in running:
@@ -134,10 +141,30 @@ def run_hands(experiment: str, hands: list[str], base: Path, jobs: int, *,
                 r.proc.kill()
         raise
     finally:
+        restore()
         if show:
             sys.stderr.write("\r\033[K")
             sys.stderr.flush()
     return runs
+
+
+def _exit_on_termination():
+    """Make SIGTERM and SIGHUP raise ``SystemExit`` (so the children are stopped on the way
+    out, as on Ctrl-C) until the returned function restores the previous handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def _exit(signum, _frame):
+        raise SystemExit(128 + signum)
+
+    sigs = [s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s]
+    old = {s: signal.signal(s, _exit) for s in sigs}
+
+    def restore() -> None:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+    return restore
 
 
 def _start(r: HandRun, experiment: str, hand_path: list[str], profile: bool) -> HandRun:
