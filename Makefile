@@ -7,6 +7,7 @@ SHARED ?= $(abspath ../shared)
 export HOM_HAND_PATH ?= $(SHARED)/hands:$(SHARED)/hands_upstream
 HAND ?= all
 OUT ?= results
+JOBS ?= auto
 
 .PHONY: run test test-slow lint bench clean browser
 
@@ -18,7 +19,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/hom run screwdriver --hand $(HAND) --out $(OUT)
+	$(BIN)/hom run screwdriver --hand $(HAND) --out $(OUT) --jobs $(JOBS)
 
 # Headless Chromium for the teleop page test (Debian's package); best effort: without apt
 # (or root) the test skips with a reason and `make test` goes on.
