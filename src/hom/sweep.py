@@ -139,6 +139,8 @@ def run_hands(experiment: str, hands: list[str], base: Path, jobs: int, *,
                 r.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 r.proc.kill()
+                r.proc.wait()
+            r.progress_file.unlink(missing_ok=True)
         raise
     finally:
         restore()
