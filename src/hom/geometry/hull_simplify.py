@@ -20,7 +20,7 @@ import heapq
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, QhullError
 
 Array = NDArray[np.float64]
 
@@ -63,7 +63,7 @@ def simplify_hull(V: ArrayLike, tol: float, min_vertices: int = 8) -> Array:
         trial[i] = False
         try:
             return float(distance_to_hull(P[~trial], P[trial]).max())
-        except Exception:  # noqa: BLE001 - qhull: the rest is flat; i must stay
+        except (QhullError, ValueError):  # the rest is flat: i must stay
             return np.inf
 
     heap = [(cost(i), i) for i in range(n)]
