@@ -164,7 +164,7 @@ def convex_decomposition(
     key = content_key("coacd", VERSION, V.tobytes(), F.tobytes(),
                       json.dumps(params, sort_keys=True))
     path = entry_dir("convex_parts", key) / "parts.npz"
-    cached = _load(path)
+    cached = read_parts(path)
     if cached is not None:
         cache_stats.hits += 1
         return cached
@@ -175,7 +175,8 @@ def convex_decomposition(
 
 
 def write_parts(path, parts: list[Part]) -> None:
-    """Store convex parts as one ``.npz`` (no pickle), atomically (:func:`_load` reads it)."""
+    """Store convex parts as one ``.npz`` (no pickle), atomically (:func:`read_parts`
+    reads it)."""
     arrays = {"count": np.array(len(parts))}
     for i, (Vi, Fi) in enumerate(parts):
         arrays[f"V{i}"], arrays[f"F{i}"] = Vi, Fi
@@ -184,10 +185,6 @@ def write_parts(path, parts: list[Part]) -> None:
 
 def read_parts(path) -> list[Part] | None:
     """The parts :func:`write_parts` stored at ``path``, or None (missing or broken)."""
-    return _load(path)
-
-
-def _load(path) -> list[Part] | None:
     if not path.is_file():
         return None
     try:

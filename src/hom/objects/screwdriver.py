@@ -245,9 +245,7 @@ class ScrewdriverSpec:
 
         parts = self._contact_parts
         V, F = self._mesh.V, self._mesh.F
-        d = entry_dir("screwdriver", content_key(
-            "screwdriver-drake", VERSION, self._mesh.V.tobytes(), self._mesh.F.tobytes(),
-            *[p.tobytes() for part in parts for p in part]))
+        d = entry_dir("screwdriver", self.geometry_key())
         out: dict = {"parts": [], "visual": d / "visual.obj"}
         for i, (Vp, Fp) in enumerate(parts):
             path = d / f"part_{i:03d}.obj"
