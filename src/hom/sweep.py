@@ -62,8 +62,6 @@ class HandRun:
     name: str = ""
     proc: subprocess.Popen | None = None
     rc: int | None = None
-    started: float = 0.0
-    wall_s: float = 0.0
     output: list[str] = field(default_factory=list)
 
     @property
@@ -178,13 +176,11 @@ def _start(r: HandRun, experiment: str, hand_path: list[str], profile: bool) -> 
                               stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                               env=env)
     log.close()  # the child holds its own handle
-    r.started = time.perf_counter()
     return r
 
 
 def _finish(r: HandRun) -> None:
     r.rc = r.proc.returncode
-    r.wall_s = time.perf_counter() - r.started
     r.progress_file.unlink(missing_ok=True)
     try:
         text = r.log.read_text(errors="replace")

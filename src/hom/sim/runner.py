@@ -20,6 +20,7 @@ from hom.objects.cylinder import CylinderSpec
 from hom.planner import PlannerWeights
 from hom.sim.controller import ControllerGains, HomController
 from hom.sim.scene import ContactSettings, SceneInfo, build_scene, object_pose_on_table
+from hom.sweep import PROGRESS_ENV
 
 
 @dataclass
@@ -122,7 +123,7 @@ def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
     sim = run.simulator
     t0 = time.perf_counter()
     show = progress and sys.stderr.isatty()
-    progress_file = os.environ.get("HOM_PROGRESS_FILE")
+    progress_file = os.environ.get(PROGRESS_ENV)
     while sim.get_context().get_time() < t_end - 1e-9:
         t_next = min(t_end, sim.get_context().get_time() + chunk)
         sim.AdvanceTo(t_next)
