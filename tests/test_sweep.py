@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli import assert_clean_error, run_cli
 
 from hom.errors import HomError
 from hom.sweep import child_command, parse_jobs, run_hands, usable_cpus
@@ -61,12 +62,8 @@ def test_side_by_side_runs_match_a_run_alone_and_report_errors(tmp_path: Path, c
 
 
 def test_cli_rejects_bad_jobs():
-    p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
-                        "custom_a", "--jobs", "none"], capture_output=True, text=True,
-                       timeout=120)
-    assert p.returncode == 2
-    assert "Traceback" not in p.stderr
-    assert "--jobs 'none'" in p.stderr
+    assert_clean_error(run_cli("run", "free-motion", "--hand", "custom_a", "--jobs", "none"),
+                       "--jobs 'none'")
 
 
 def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
@@ -74,9 +71,8 @@ def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
     import json
 
     out = tmp_path / "fm"
-    p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
-                        "custom_a,custom_b", "--jobs", "2", "--out", str(out)],
-                       capture_output=True, text=True, timeout=600)
+    p = run_cli("run", "free-motion", "--hand", "custom_a,custom_b", "--jobs", "2", "--out",
+                str(out))
     assert p.returncode == 0, p.stdout + p.stderr
     assert "2 hands, 2 at a time" in p.stdout
     for h in ("custom_a", "custom_b"):
@@ -88,11 +84,8 @@ def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
 
 
 def test_cli_rejects_an_empty_hand_in_a_list():
-    p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
-                        "custom_a,,wuji"], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2
-    assert "Traceback" not in p.stderr
-    assert "an empty name" in p.stderr
+    assert_clean_error(run_cli("run", "free-motion", "--hand", "custom_a,,wuji"),
+                       "an empty name")
 
 
 def _processes_mentioning(text: str) -> list[int]:
