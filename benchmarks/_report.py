@@ -9,6 +9,8 @@ import sys
 
 import numpy as np
 
+from hom.allocator import loaded as loaded_allocator
+
 
 def machine() -> dict:
     """Python, numpy, architecture, cores and load: the context a timing needs."""
@@ -17,8 +19,17 @@ def machine() -> dict:
         "numpy": np.__version__,
         "machine": platform.machine(),
         "cpu_count": os.cpu_count(),
+        "allocator": loaded_allocator(),
         "loadavg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
     }
+
+
+def with_allocator() -> None:
+    """Start this benchmark again with mimalloc preloaded, as the ``hom`` command runs
+    (``hom.allocator``; ``HOM_ALLOCATOR=system`` keeps the C library's)."""
+    from hom import allocator
+
+    allocator.reexec([sys.executable, *sys.argv])
 
 
 def emit(result, path: str | None) -> None:

@@ -25,7 +25,7 @@ import argparse
 import time
 
 import numpy as np
-from _report import emit, machine
+from _report import emit, machine, with_allocator
 
 from hom.commands import Command, FingerCommand, Phase, Timeline
 from hom.experiments import free_motion, pinch_twist
@@ -140,4 +140,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    with_allocator()
     raise SystemExit(main())

@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from _report import emit, machine
+from _report import emit, machine, with_allocator
 
 from hom.estimation.filter import ComplementaryFilter
 from hom.estimation.geodesic import trace_geodesic, trace_geodesic_face
@@ -177,4 +177,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    with_allocator()
     raise SystemExit(main())

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _report import emit, machine
+from _report import emit, machine, with_allocator
 
 from hom.cli import EXPERIMENTS
 from hom.hands.search import builtin_hand_names, load_hand, locate_description
@@ -127,4 +127,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    with_allocator()
     sys.exit(main())

@@ -24,7 +24,7 @@ import time
 
 import daqp
 import numpy as np
-from _report import emit, machine
+from _report import emit, machine, with_allocator
 
 from hom import planner_kernel
 from hom.planner import FingerPlanner, PlannerWeights, clamp_separation
@@ -194,4 +194,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    with_allocator()
     raise SystemExit(main())

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from _report import emit, machine
+from _report import emit, machine, with_allocator
 from pydrake.geometry import HydroelasticContactRepresentation
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -385,4 +385,5 @@ def print_row(r: dict) -> None:
 
 
 if __name__ == "__main__":
+    with_allocator()
     sys.exit(main())

@@ -114,3 +114,15 @@ def test_hands_reports_missing(tmp_path: Path):
     p = run_cli("hands", env={"HOM_HAND_PATH": str(tmp_path)})
     assert p.returncode == 0
     assert "NOT FOUND" in p.stdout
+
+
+def test_a_closed_pipe_ends_quietly():
+    """``hom hands | head``: the reader went away; no traceback, exit 141 (as SIGPIPE)."""
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, "-m", "hom.cli", "hands"], stdout=w,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == "", p.stderr

@@ -81,6 +81,9 @@ def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
     summary = json.loads((out / "summary.json").read_text())
     assert sorted(summary) == ["custom_a", "custom_b"]
     assert all(r["success"] for r in summary.values())
+    if sys.platform.startswith("linux"):  # the hom command preloads mimalloc (hom.allocator)
+        for h in ("custom_a", "custom_b"):
+            assert json.loads((out / h / "result.json").read_text())["allocator"] == "mimalloc"
 
 
 def test_cli_rejects_an_empty_hand_in_a_list():

@@ -272,6 +272,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def entry() -> int:
+    """The ``hom`` command: first start again with mimalloc preloaded (``hom.allocator``)."""
+    from hom import allocator
+
+    try:
+        allocator.reexec([sys.executable, "-m", "hom.cli", *sys.argv[1:]])
+    except HomError as e:
+        print(f"hom: error: {e}", file=sys.stderr)
+        return 2
+    return main()
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -307,8 +319,11 @@ def _main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hom: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (``hom hands | head``): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     return 2
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())

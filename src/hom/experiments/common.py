@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hom.allocator import loaded as loaded_allocator
 from hom.commands import TWIST_KEYS
 
 ANGULAR_STEP = np.deg2rad(40.0)  # rad/s (Results A)
@@ -39,7 +40,7 @@ class Result:
         return {"experiment": self.experiment, "hand": self.hand, "success": bool(self.success),
                 "sim_time_s": round(self.sim_time_s, 6), "wall_time_s": round(self.wall_time_s, 3),
                 "real_time_factor": round(self.real_time_factor, 4), "metrics": self.metrics,
-                "notes": self.notes}
+                "allocator": loaded_allocator(), "notes": self.notes}
 
     def write(self, out: Path) -> Path:
         out.mkdir(parents=True, exist_ok=True)
@@ -159,7 +160,9 @@ def format_profile(p: dict) -> str:
             ("planner (eq. 2)", p["planner_s"]),
             ("controller, rest (Jacobians, dynamics)", p["controller_other_s"])]
     lines = [f"  {name:<40} {sec:8.2f} s  {100 * sec / wall:5.1f} %" for name, sec in rows]
-    return "\n".join([f"profile ({p['updates']} controller updates, {wall:.2f} s wall):", *lines])
+    head = (f"profile ({p['updates']} controller updates, {wall:.2f} s wall, "
+            f"allocator {loaded_allocator()}):")
+    return "\n".join([head, *lines])
 
 
 def timed_out_phases(tl) -> list[str]:

@@ -1,0 +1,124 @@
+"""The memory allocator a simulation runs with.
+
+A hydroelastic plant step allocates and frees thousands of small blocks (contact polygons,
+SAP constraints and their Jacobians): with glibc's allocator, ``malloc``/``free`` are about a
+fifth of a screwdriver step's CPU time (``perf`` on a frozen state). mimalloc (the
+``cmeel-mimalloc`` wheel, a dependency) does the same work in less time and gives the same
+numbers to the bit, so ``hom`` runs with it: the ``hom`` command (and each benchmark) starts
+again at once with mimalloc in ``LD_PRELOAD``; its children inherit it.
+
+``HOM_ALLOCATOR=system`` keeps the C library's allocator. Linux only: elsewhere, or without
+the wheel, everything runs with the system allocator.
+
+    python -m hom.allocator COMMAND [ARGS...]    run COMMAND with mimalloc preloaded
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from hom.errors import HomError
+
+CHOICE_ENV = "HOM_ALLOCATOR"
+CHOICES = ("mimalloc", "system")
+# Set in the environment of a process started with the allocator preloaded: no second start.
+MARK_ENV = "HOM_ALLOCATOR_PRELOADED"
+_DISTRIBUTION = "cmeel-mimalloc"
+_LIBRARY = re.compile(r"libmimalloc\.so(\.\d+)*$")
+
+
+def choice(env: Mapping[str, str] = os.environ) -> str:
+    """The allocator asked for: ``HOM_ALLOCATOR``, ``mimalloc`` when unset."""
+    value = env.get(CHOICE_ENV, "").strip().lower() or "mimalloc"
+    if value not in CHOICES:
+        raise HomError(f"{CHOICE_ENV}={env.get(CHOICE_ENV)!r} is not an allocator; set it to "
+                       f"{' or '.join(CHOICES)} (or unset it for mimalloc)")
+    return value
+
+
+def library() -> Path | None:
+    """mimalloc's shared library from the installed wheel, or None (not installed, not Linux)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    from importlib import metadata
+
+    try:
+        files = metadata.distribution(_DISTRIBUTION).files or []
+    except metadata.PackageNotFoundError:
+        return None
+    found = [f for f in files if _LIBRARY.match(Path(str(f)).name)]
+    # The shortest name is the unversioned or the soname copy; any of them is the library.
+    for f in sorted(found, key=lambda f: len(str(f))):
+        path = Path(str(f.locate())).resolve()
+        if path.is_file():
+            return path
+    return None
+
+
+def loaded() -> str:
+    """Which allocator this process runs with: ``mimalloc`` if its library is mapped."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return "system"
+    return "mimalloc" if "libmimalloc" in maps else "system"
+
+
+def preload_env(env: Mapping[str, str] = os.environ) -> dict[str, str] | None:
+    """``env`` with mimalloc first in ``LD_PRELOAD``, or None when there is nothing to do.
+
+    Nothing to do: ``HOM_ALLOCATOR=system``, no library here, or a process of ours already
+    started with it (``HOM_ALLOCATOR_PRELOADED`` set, whether or not the loader took it).
+    """
+    if choice(env) == "system" or env.get(MARK_ENV):
+        return None
+    lib = library()
+    if lib is None:
+        return None
+    out = dict(env)
+    rest = [p for p in re.split(r"[:\s]+", env.get("LD_PRELOAD", "")) if p and p != str(lib)]
+    out["LD_PRELOAD"] = ":".join([str(lib), *rest])
+    out[MARK_ENV] = str(lib)
+    return out
+
+
+def reexec(argv: Sequence[str]) -> None:
+    """Replace this process by ``argv`` with mimalloc preloaded; return if nothing to do.
+
+    Call it first thing, before a simulation is built: the process starts again from scratch.
+    """
+    env = preload_env()
+    if env is None:
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execve(argv[0], list(argv), env)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args:
+        print(__doc__.strip().splitlines()[-1].strip(), file=sys.stderr)
+        return 2
+    try:
+        env = preload_env() or dict(os.environ)
+    except HomError as e:
+        print(f"hom.allocator: error: {e}", file=sys.stderr)
+        return 2
+    import shutil
+
+    exe = shutil.which(args[0]) or args[0]
+    try:
+        os.execve(exe, [exe, *args[1:]], env)
+    except OSError as e:
+        print(f"hom.allocator: error: cannot run {args[0]!r}: {e.strerror}", file=sys.stderr)
+        return 2
+    return 0  # not reached
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""The allocator a run uses (``hom.allocator``): mimalloc preloaded by the ``hom`` command,
+``HOM_ALLOCATOR=system`` to keep the C library's, and the same physics to the bit."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_cli import assert_clean_error, run_cli
+
+from hom import allocator
+from hom.errors import HomError
+
+linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="LD_PRELOAD is Linux's")
+
+
+def _clean_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("LD_PRELOAD", allocator.MARK_ENV, allocator.CHOICE_ENV)}
+    env.update(extra)
+    return env
+
+
+def test_choice_defaults_to_mimalloc_and_rejects_unknown_names():
+    assert allocator.choice({}) == "mimalloc"
+    assert allocator.choice({"HOM_ALLOCATOR": " System "}) == "system"
+    with pytest.raises(HomError, match="HOM_ALLOCATOR='tcmalloc' is not an allocator"):
+        allocator.choice({"HOM_ALLOCATOR": "tcmalloc"})
+
+
+@linux
+def test_the_wheel_ships_the_library():
+    lib = allocator.library()
+    assert lib is not None and lib.is_file() and lib.name.startswith("libmimalloc.so")
+
+
+@linux
+def test_preload_env_puts_mimalloc_first_once():
+    lib = str(allocator.library())
+    env = allocator.preload_env({"LD_PRELOAD": f"/x/libfoo.so {lib}", "PATH": "/bin"})
+    assert env["LD_PRELOAD"] == f"{lib}:/x/libfoo.so"
+    assert env[allocator.MARK_ENV] == lib and env["PATH"] == "/bin"
+    # Nothing to do: asked for the system allocator, or already started once with it.
+    assert allocator.preload_env({"HOM_ALLOCATOR": "system"}) is None
+    assert allocator.preload_env(env) is None
+
+
+@linux
+def test_module_runs_a_command_with_mimalloc_or_without():
+    probe = [sys.executable, "-m", "hom.allocator", sys.executable, "-c",
+             "from hom.allocator import loaded; print(loaded())"]
+    out = subprocess.run(probe, capture_output=True, text=True, env=_clean_env(), check=True)
+    assert out.stdout.strip() == "mimalloc", out.stderr
+    out = subprocess.run(probe, capture_output=True, text=True,
+                         env=_clean_env(HOM_ALLOCATOR="system"), check=True)
+    assert out.stdout.strip() == "system", out.stderr
+    bad = subprocess.run([sys.executable, "-m", "hom.allocator", "/no/such/program"],
+                         capture_output=True, text=True, env=_clean_env())
+    assert bad.returncode == 2 and "cannot run '/no/such/program'" in bad.stderr
+
+
+def test_a_bad_choice_is_one_clean_error():
+    assert_clean_error(run_cli("hands", env={"HOM_ALLOCATOR": "nope"}),
+                       "HOM_ALLOCATOR='nope'", "mimalloc or system")
+
+
+_PICK = """
+import sys, numpy as np
+from hom.allocator import loaded
+from hom.commands import Timeline
+from hom.experiments import pinch_twist
+from hom.hands.search import load_hand
+from hom.sim.runner import advance, build_run
+cfg = load_hand("custom_a")
+tl = Timeline(pinch_twist.pick_phases(cfg))
+r = build_run(cfg, tl, align_object_to_pinch=pinch_twist.PAIR)
+advance(r, tl.total_duration, progress=False)
+log = r.controller.log
+r.close()
+np.savez(sys.argv[1], q=np.array([x.q for x in log]), v=np.array([x.v for x in log]),
+         force=np.array([[x.force.get(k, np.nan) for k in (1, 2)] for x in log]),
+         pose=np.array([x.object_pose for x in log]), allocator=loaded())
+"""
+
+
+@linux
+def test_the_same_pinch_to_the_bit_with_either_allocator(tmp_path: Path):
+    """The pinch pick-up (hydroelastic contact, the controller in the loop), run by two
+    processes at once: mimalloc and the C library's allocator give the same trajectory."""
+    procs = {}
+    for name in allocator.CHOICES:
+        cmd = [sys.executable, "-m", "hom.allocator", sys.executable, "-c", _PICK,
+               str(tmp_path / f"{name}.npz")]
+        procs[name] = subprocess.Popen(cmd, env=_clean_env(HOM_ALLOCATOR=name),
+                                       stderr=subprocess.PIPE, text=True)
+    for p in procs.values():
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err
+    a, b = (np.load(tmp_path / f"{n}.npz") for n in ("system", "mimalloc"))
+    assert (str(a["allocator"]), str(b["allocator"])) == ("system", "mimalloc")
+    assert a["q"].shape[0] > 100 and np.nanmax(a["force"]) > 0.5  # it pinched
+    for k in ("q", "v", "force", "pose"):
+        assert np.array_equal(a[k], b[k], equal_nan=True), k
