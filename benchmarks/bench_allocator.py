@@ -1,12 +1,13 @@
 """The C library's allocator against mimalloc (``hom.allocator``), run for run: a table and JSON.
 
     .venv/bin/python benchmarks/bench_allocator.py [--hands custom_a wuji] \
-        [--experiments pinch-twist screwdriver] [--rounds 3] [--json out.json]
+        [--experiments pinch-twist screwdriver] [--rounds 4] [--json out.json]
 
 Each round starts the same ``hom run EXP --hand H`` twice *at the same time*, one with
-``HOM_ALLOCATOR=system`` and one with mimalloc, one per core: both see the same host (the
-shared machine's speed drifts by tens of percent within an hour, so runs one after another do
-not compare). Per round: each run's real-time factor, CPU time and peak memory, and whether
+``HOM_ALLOCATOR=system`` and one with mimalloc, each pinned to a core of its own, and the next
+round swaps the cores: both see the same host (the shared machine's speed drifts by tens of
+percent within an hour, so runs one after another do not compare), and neither keeps the
+faster core. Per round: each run's real-time factor, CPU time and peak memory, and whether
 the two trajectories are identical to the bit (the allocator must not change the physics).
 Needs two free cores. Not a test: it measures.
 """
@@ -27,13 +28,15 @@ from _report import emit, machine
 ALLOCATORS = ("system", "mimalloc")
 
 
-def _start(exp: str, hand: str, out: Path, allocator: str) -> subprocess.Popen:
+def _start(exp: str, hand: str, out: Path, allocator: str, cpu: int | None) -> subprocess.Popen:
     env = {k: v for k, v in os.environ.items()
            if k not in ("LD_PRELOAD", "HOM_ALLOCATOR_PRELOADED")}
     env["HOM_ALLOCATOR"] = allocator
     cmd = [sys.executable, "-c", "import sys; from hom.cli import entry; sys.exit(entry())",
            "run", exp, "--hand", hand, "--out", str(out), "--jobs", "1"]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    pin = None if cpu is None else (lambda: os.sched_setaffinity(0, {cpu}))
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            preexec_fn=pin)
 
 
 def identical(a: Path, b: Path) -> bool:
@@ -43,9 +46,12 @@ def identical(a: Path, b: Path) -> bool:
             np.array_equal(x[k], y[k], equal_nan=x[k].dtype.kind in "fc") for k in x.files)
 
 
-def round_of(exp: str, hand: str, tmp: Path) -> dict:
-    """Both allocators side by side, once."""
-    procs = {a: _start(exp, hand, tmp / a, a) for a in ALLOCATORS}
+def round_of(exp: str, hand: str, tmp: Path, swap: bool) -> dict:
+    """Both allocators side by side, once, each on a core of its own (``swap``: the other way
+    round: the cores of a virtual machine need not be equally fast)."""
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    pair = (cpus[:2][::-1] if swap else cpus[:2]) if len(cpus) >= 2 else [None, None]
+    procs = {a: _start(exp, hand, tmp / a, a, c) for a, c in zip(ALLOCATORS, pair, strict=True)}
     usage = {}
     for a, p in procs.items():
         _, status, ru = os.wait4(p.pid, 0)
@@ -61,31 +67,38 @@ def round_of(exp: str, hand: str, tmp: Path) -> dict:
         if res.get("allocator") != a:
             raise SystemExit(f"{exp} {hand}: asked for {a}, the run used {res.get('allocator')}")
         row[a] = {"rtf": res["real_time_factor"], "success": res["success"], **usage[a]}
+    row["cpus"] = pair
     row["speedup"] = row["mimalloc"]["rtf"] / row["system"]["rtf"]
     row["identical"] = identical(tmp / "system", tmp / "mimalloc")
     return row
+
+
+def pair_of(r: dict) -> list:
+    return ["-" if c is None else c for c in r["cpus"]]
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--hands", nargs="*", default=["custom_a", "wuji"])
     p.add_argument("--experiments", nargs="*", default=["pinch-twist", "pin-pusher"])
-    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--rounds", type=int, default=4, help="even: each allocator as often on "
+                   "each core")
     p.add_argument("--json", type=Path, default=None)
     a = p.parse_args(argv)
     rows = []
     print(f"{'experiment':<12} {'hand':<9} {'round':>5} {'rtf system':>10} {'rtf mimalloc':>12} "
-          f"{'speed-up':>8} {'RSS MB sys/mi':>14} identical", flush=True)
+          f"{'speed-up':>8} {'RSS MB sys/mi':>14} {'cpus':>5} identical", flush=True)
     for exp in a.experiments:
         for hand in a.hands:
             rounds = []
             for k in range(a.rounds):
                 with tempfile.TemporaryDirectory() as tmp:
-                    r = round_of(exp, hand, Path(tmp))
+                    r = round_of(exp, hand, Path(tmp), swap=k % 2 == 1)
                 rounds.append(r)
                 print(f"{exp:<12} {hand:<9} {k + 1:>5} {r['system']['rtf']:>10.3f} "
                       f"{r['mimalloc']['rtf']:>12.3f} {r['speedup']:>7.2f}x "
                       f"{r['system']['max_rss_mb']:>6.0f}/{r['mimalloc']['max_rss_mb']:<7.0f} "
+                      f"{'/'.join(map(str, pair_of(r))):>5} "
                       f"{'yes' if r['identical'] else 'NO'}", flush=True)
             rows.append({"experiment": exp, "hand": hand, "rounds": rounds,
                          "speedup_median": float(np.median([r["speedup"] for r in rounds])),
