@@ -7,6 +7,12 @@ from pathlib import Path
 
 import pytest
 
+from hom import allocator
+
+# `make test` runs pytest with mimalloc preloaded (hom.allocator); the programs the tests start
+# (Chromium, hom itself) get the environment they would have had: a hom preloads it again.
+allocator.forget()
+
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SHARED = REPO.parent / "shared"
 

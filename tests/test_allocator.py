@@ -50,6 +50,34 @@ def test_preload_env_puts_mimalloc_first_once():
 
 
 @linux
+def test_forget_gives_back_the_environment_before_the_preload():
+    before = {"LD_PRELOAD": "/x/libfoo.so", "PATH": "/bin"}
+    env = allocator.preload_env(before)
+    allocator.forget(env)
+    assert env == before
+    env = allocator.preload_env({"PATH": "/bin"})
+    allocator.forget(env)
+    assert env == {"PATH": "/bin"}
+    allocator.forget(env)  # nothing of ours: nothing to do
+    assert env == {"PATH": "/bin"}
+
+
+@linux
+def test_programs_started_by_hom_do_not_inherit_the_preload():
+    """A hom process keeps mimalloc; a program it starts does not get it (Chromium fails
+    with mimalloc preloaded), and a hom it starts preloads it by itself."""
+    script = ("import os, subprocess, sys; from hom import allocator; "
+              "allocator.reexec([sys.executable, '-c', sys.argv[1], sys.argv[1]]); "
+              "child = subprocess.run(['cat', '/proc/self/maps'], capture_output=True, "
+              "text=True).stdout; "
+              "print(allocator.loaded(), 'libmimalloc' in child, "
+              "os.environ.get('LD_PRELOAD', '-'), allocator.MARK_ENV in os.environ)")
+    out = subprocess.run([sys.executable, "-c", script, script], capture_output=True,
+                         text=True, env=_clean_env(), check=True)
+    assert out.stdout.split() == ["mimalloc", "False", "-", "False"], out.stderr
+
+
+@linux
 def test_module_runs_a_command_with_mimalloc_or_without():
     probe = [sys.executable, "-m", "hom.allocator", sys.executable, "-c",
              "from hom.allocator import loaded; print(loaded())"]

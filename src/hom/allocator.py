@@ -8,7 +8,10 @@ numbers to the bit, so ``hom`` runs with it: the ``hom`` command (and each bench
 again at once with mimalloc in ``LD_PRELOAD``; its children inherit it.
 
 ``HOM_ALLOCATOR=system`` keeps the C library's allocator. Linux only: elsewhere, or without
-the wheel, everything runs with the system allocator.
+the wheel, everything runs with the system allocator. A process started with the preload
+drops it from its own environment again (:func:`forget`): other programs it starts (a browser,
+a compiler) get the environment they would have had (Chromium does not start with mimalloc
+preloaded), and a ``hom`` among them preloads mimalloc again by itself.
 
     python -m hom.allocator COMMAND [ARGS...]    run COMMAND with mimalloc preloaded
 """
@@ -18,7 +21,7 @@ from __future__ import annotations
 import os
 import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, MutableMapping, Sequence
 from pathlib import Path
 
 from hom.errors import HomError
@@ -68,6 +71,10 @@ def loaded() -> str:
     return "mimalloc" if "libmimalloc" in maps else "system"
 
 
+def _entries(value: str) -> list[str]:
+    return [p for p in re.split(r"[:\s]+", value) if p]
+
+
 def preload_env(env: Mapping[str, str] = os.environ) -> dict[str, str] | None:
     """``env`` with mimalloc first in ``LD_PRELOAD``, or None when there is nothing to do.
 
@@ -80,17 +87,34 @@ def preload_env(env: Mapping[str, str] = os.environ) -> dict[str, str] | None:
     if lib is None:
         return None
     out = dict(env)
-    rest = [p for p in re.split(r"[:\s]+", env.get("LD_PRELOAD", "")) if p and p != str(lib)]
+    rest = [p for p in _entries(env.get("LD_PRELOAD", "")) if p != str(lib)]
     out["LD_PRELOAD"] = ":".join([str(lib), *rest])
     out[MARK_ENV] = str(lib)
     return out
+
+
+def forget(env: MutableMapping[str, str] = os.environ) -> None:
+    """Drop the preload :func:`preload_env` added from ``env`` (this process keeps mimalloc:
+    it is loaded), so that the programs this process starts do not inherit it."""
+    lib = env.pop(MARK_ENV, None)
+    if not lib:
+        return
+    rest = [p for p in _entries(env.get("LD_PRELOAD", "")) if p != lib]
+    if rest:
+        env["LD_PRELOAD"] = ":".join(rest)
+    else:
+        env.pop("LD_PRELOAD", None)
 
 
 def reexec(argv: Sequence[str]) -> None:
     """Replace this process by ``argv`` with mimalloc preloaded; return if nothing to do.
 
     Call it first thing, before a simulation is built: the process starts again from scratch.
+    In the process so started it returns at once, after :func:`forget`.
     """
+    if os.environ.get(MARK_ENV):
+        forget()
+        return
     env = preload_env()
     if env is None:
         return
