@@ -25,8 +25,8 @@ def machine() -> dict:
 
 
 def with_allocator() -> None:
-    """Start this benchmark again with mimalloc preloaded, as the ``hom`` command runs
-    (``hom.allocator``; ``HOM_ALLOCATOR=system`` keeps the C library's)."""
+    """With ``HOM_ALLOCATOR=mimalloc``, start this benchmark again with mimalloc preloaded, as
+    the ``hom`` command does (``hom.allocator``); unset, the C library's allocator."""
     from hom import allocator
 
     allocator.reexec([sys.executable, *sys.argv])

@@ -9,8 +9,8 @@ import pytest
 
 from hom import allocator
 
-# `make test` runs pytest with mimalloc preloaded (hom.allocator); the programs the tests start
-# (Chromium, hom itself) get the environment they would have had: a hom preloads it again.
+# Run with mimalloc preloaded (HOM_ALLOCATOR=mimalloc python -m hom.allocator pytest), the
+# programs the tests start (Chromium, hom itself) get the environment they would have had.
 allocator.forget()
 
 REPO = Path(__file__).resolve().parents[1]

@@ -1,5 +1,5 @@
-"""The allocator a run uses (``hom.allocator``): mimalloc preloaded by the ``hom`` command,
-``HOM_ALLOCATOR=system`` to keep the C library's, and the same physics to the bit."""
+"""The allocator a run uses (``hom.allocator``): the C library's by default, mimalloc preloaded
+by the ``hom`` command with ``HOM_ALLOCATOR=mimalloc``, and the same physics to the bit."""
 
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ def _clean_env(**extra: str) -> dict[str, str]:
     return env
 
 
-def test_choice_defaults_to_mimalloc_and_rejects_unknown_names():
-    assert allocator.choice({}) == "mimalloc"
-    assert allocator.choice({"HOM_ALLOCATOR": " System "}) == "system"
+def test_choice_defaults_to_the_system_and_rejects_unknown_names():
+    assert allocator.choice({}) == "system"
+    assert allocator.choice({"HOM_ALLOCATOR": " MiMalloc "}) == "mimalloc"
     with pytest.raises(HomError, match="HOM_ALLOCATOR='tcmalloc' is not an allocator"):
         allocator.choice({"HOM_ALLOCATOR": "tcmalloc"})
 
@@ -41,25 +41,27 @@ def test_the_wheel_ships_the_library():
 @linux
 def test_preload_env_puts_mimalloc_first_once():
     lib = str(allocator.library())
-    env = allocator.preload_env({"LD_PRELOAD": f"/x/libfoo.so {lib}", "PATH": "/bin"})
+    env = allocator.preload_env({"LD_PRELOAD": f"/x/libfoo.so {lib}", "PATH": "/bin",
+                                 "HOM_ALLOCATOR": "mimalloc"})
     assert env["LD_PRELOAD"] == f"{lib}:/x/libfoo.so"
     assert env[allocator.MARK_ENV] == lib and env["PATH"] == "/bin"
-    # Nothing to do: asked for the system allocator, or already started once with it.
+    # Nothing to do: the system allocator (asked for, or by default), or already started once.
     assert allocator.preload_env({"HOM_ALLOCATOR": "system"}) is None
+    assert allocator.preload_env({}) is None
     assert allocator.preload_env(env) is None
 
 
 @linux
 def test_forget_gives_back_the_environment_before_the_preload():
-    before = {"LD_PRELOAD": "/x/libfoo.so", "PATH": "/bin"}
+    before = {"LD_PRELOAD": "/x/libfoo.so", "PATH": "/bin", "HOM_ALLOCATOR": "mimalloc"}
     env = allocator.preload_env(before)
     allocator.forget(env)
     assert env == before
-    env = allocator.preload_env({"PATH": "/bin"})
+    env = allocator.preload_env({"HOM_ALLOCATOR": "mimalloc"})
     allocator.forget(env)
-    assert env == {"PATH": "/bin"}
+    assert env == {"HOM_ALLOCATOR": "mimalloc"}
     allocator.forget(env)  # nothing of ours: nothing to do
-    assert env == {"PATH": "/bin"}
+    assert env == {"HOM_ALLOCATOR": "mimalloc"}
 
 
 @linux
@@ -73,7 +75,7 @@ def test_programs_started_by_hom_do_not_inherit_the_preload():
               "print(allocator.loaded(), 'libmimalloc' in child, "
               "os.environ.get('LD_PRELOAD', '-'), allocator.MARK_ENV in os.environ)")
     out = subprocess.run([sys.executable, "-c", script, script], capture_output=True,
-                         text=True, env=_clean_env(), check=True)
+                         text=True, env=_clean_env(HOM_ALLOCATOR="mimalloc"), check=True)
     assert out.stdout.split() == ["mimalloc", "False", "-", "False"], out.stderr
 
 
@@ -81,11 +83,12 @@ def test_programs_started_by_hom_do_not_inherit_the_preload():
 def test_module_runs_a_command_with_mimalloc_or_without():
     probe = [sys.executable, "-m", "hom.allocator", sys.executable, "-c",
              "from hom.allocator import loaded; print(loaded())"]
-    out = subprocess.run(probe, capture_output=True, text=True, env=_clean_env(), check=True)
-    assert out.stdout.strip() == "mimalloc", out.stderr
     out = subprocess.run(probe, capture_output=True, text=True,
-                         env=_clean_env(HOM_ALLOCATOR="system"), check=True)
-    assert out.stdout.strip() == "system", out.stderr
+                         env=_clean_env(HOM_ALLOCATOR="mimalloc"), check=True)
+    assert out.stdout.strip() == "mimalloc", out.stderr
+    for env in (_clean_env(HOM_ALLOCATOR="system"), _clean_env()):
+        out = subprocess.run(probe, capture_output=True, text=True, env=env, check=True)
+        assert out.stdout.strip() == "system", out.stderr
     bad = subprocess.run([sys.executable, "-m", "hom.allocator", "/no/such/program"],
                          capture_output=True, text=True, env=_clean_env())
     assert bad.returncode == 2 and "cannot run '/no/such/program'" in bad.stderr
@@ -94,6 +97,19 @@ def test_module_runs_a_command_with_mimalloc_or_without():
 def test_a_bad_choice_is_one_clean_error():
     assert_clean_error(run_cli("hands", env={"HOM_ALLOCATOR": "nope"}),
                        "HOM_ALLOCATOR='nope'", "mimalloc or system")
+
+
+@linux
+def test_the_hom_command_preloads_mimalloc_when_asked(tmp_path: Path):
+    """``HOM_ALLOCATOR=mimalloc hom run ...``: the run's result says mimalloc (unset, the
+    system's: ``test_sweep``'s command-line run)."""
+    import json
+
+    p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
+                        "custom_a", "--out", str(tmp_path)], capture_output=True, text=True,
+                       env=_clean_env(HOM_ALLOCATOR="mimalloc"), timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert json.loads((tmp_path / "result.json").read_text())["allocator"] == "mimalloc"
 
 
 _PICK = """

@@ -3,6 +3,7 @@ same run as alone; a bad hand reports its error and the others still finish."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -81,9 +82,9 @@ def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
     summary = json.loads((out / "summary.json").read_text())
     assert sorted(summary) == ["custom_a", "custom_b"]
     assert all(r["success"] for r in summary.values())
-    if sys.platform.startswith("linux"):  # the hom command preloads mimalloc (hom.allocator)
-        for h in ("custom_a", "custom_b"):
-            assert json.loads((out / h / "result.json").read_text())["allocator"] == "mimalloc"
+    for h in ("custom_a", "custom_b"):  # the default allocator (hom.allocator: mimalloc opt-in)
+        want = "mimalloc" if os.environ.get("HOM_ALLOCATOR") == "mimalloc" else "system"
+        assert json.loads((out / h / "result.json").read_text())["allocator"] == want
 
 
 def test_cli_rejects_an_empty_hand_in_a_list():

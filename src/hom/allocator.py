@@ -1,19 +1,26 @@
-"""The memory allocator a simulation runs with.
+"""The memory allocator a simulation runs with: the C library's, or mimalloc (opt-in).
 
 A hydroelastic plant step allocates and frees thousands of small blocks (contact polygons,
 SAP constraints and their Jacobians): with glibc's allocator, ``malloc``/``free`` are about a
 fifth of a screwdriver step's CPU time (``perf`` on a frozen state). mimalloc (the
 ``cmeel-mimalloc`` wheel, a dependency) does the same work in less time and gives the same
-numbers to the bit, so ``hom`` runs with it: the ``hom`` command (and each benchmark) starts
-again at once with mimalloc in ``LD_PRELOAD``; its children inherit it.
+numbers to the bit. ``HOM_ALLOCATOR=mimalloc`` makes the ``hom`` command (and each benchmark)
+start again at once with mimalloc in ``LD_PRELOAD``.
 
-``HOM_ALLOCATOR=system`` keeps the C library's allocator. Linux only: elsewhere, or without
-the wheel, everything runs with the system allocator. A process started with the preload
-drops it from its own environment again (:func:`forget`): other programs it starts (a browser,
-a compiler) get the environment they would have had (Chromium does not start with mimalloc
-preloaded), and a ``hom`` among them preloads mimalloc again by itself.
+It is not the default: a process that runs several simulations one after another (the
+benchmarks, a test session) crashed with it about once in ten runs (a freed context under the
+controller's first Drake call, after the collector destroyed an earlier run's diagram), and
+never with glibc's allocator, also not under glibc's own double-free and invalid-free checks.
+Until that is understood, mimalloc is for single runs whose speed matters (``hom run``, one
+process per hand). Linux only: elsewhere, or without the wheel, the system allocator.
 
-    python -m hom.allocator COMMAND [ARGS...]    run COMMAND with mimalloc preloaded
+A process started with the preload drops it from its own environment again (:func:`forget`):
+other programs it starts (a browser, a compiler) get the environment they would have had
+(Chromium does not start with mimalloc preloaded), and a ``hom`` among them preloads mimalloc
+again by itself.
+
+    HOM_ALLOCATOR=mimalloc python -m hom.allocator COMMAND [ARGS...]
+        run COMMAND with mimalloc preloaded
 """
 
 from __future__ import annotations
@@ -28,18 +35,19 @@ from hom.errors import HomError
 
 CHOICE_ENV = "HOM_ALLOCATOR"
 CHOICES = ("mimalloc", "system")
-# Set in the environment of a process started with the allocator preloaded: no second start.
+# In the environment of a process started with the preload: it does not start again, and it
+# removes both this and the preload (forget) for the programs it starts.
 MARK_ENV = "HOM_ALLOCATOR_PRELOADED"
 _DISTRIBUTION = "cmeel-mimalloc"
 _LIBRARY = re.compile(r"libmimalloc\.so(\.\d+)*$")
 
 
 def choice(env: Mapping[str, str] = os.environ) -> str:
-    """The allocator asked for: ``HOM_ALLOCATOR``, ``mimalloc`` when unset."""
-    value = env.get(CHOICE_ENV, "").strip().lower() or "mimalloc"
+    """The allocator asked for: ``HOM_ALLOCATOR``, ``system`` when unset."""
+    value = env.get(CHOICE_ENV, "").strip().lower() or "system"
     if value not in CHOICES:
         raise HomError(f"{CHOICE_ENV}={env.get(CHOICE_ENV)!r} is not an allocator; set it to "
-                       f"{' or '.join(CHOICES)} (or unset it for mimalloc)")
+                       f"{' or '.join(CHOICES)} (or unset it for the system's)")
     return value
 
 
@@ -78,8 +86,9 @@ def _entries(value: str) -> list[str]:
 def preload_env(env: Mapping[str, str] = os.environ) -> dict[str, str] | None:
     """``env`` with mimalloc first in ``LD_PRELOAD``, or None when there is nothing to do.
 
-    Nothing to do: ``HOM_ALLOCATOR=system``, no library here, or a process of ours already
-    started with it (``HOM_ALLOCATOR_PRELOADED`` set, whether or not the loader took it).
+    Nothing to do: ``HOM_ALLOCATOR`` unset or ``system``, no library here, or a process of
+    ours already started with it (``HOM_ALLOCATOR_PRELOADED`` set, whether or not the loader
+    took it).
     """
     if choice(env) == "system" or env.get(MARK_ENV):
         return None
@@ -126,7 +135,8 @@ def reexec(argv: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args:
-        print(__doc__.strip().splitlines()[-1].strip(), file=sys.stderr)
+        print("usage: HOM_ALLOCATOR=mimalloc python -m hom.allocator COMMAND [ARGS...]",
+              file=sys.stderr)
         return 2
     try:
         env = preload_env() or dict(os.environ)

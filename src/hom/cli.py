@@ -273,7 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def entry() -> int:
-    """The ``hom`` command: first start again with mimalloc preloaded (``hom.allocator``)."""
+    """The ``hom`` command; with ``HOM_ALLOCATOR=mimalloc`` it first starts again with mimalloc
+    preloaded (``hom.allocator``)."""
     from hom import allocator
 
     try:
