@@ -437,3 +437,17 @@ def test_a_touching_finger_s_azimuth_is_where_it_touches_not_its_witness():
     stub.log.append(SimpleNamespace(action_point={1: touched}))  # the last update's record
     out = HomController._tool_axis_observations(stub, w, X_WO, plan)
     assert out["azimuth_1"] == pytest.approx(-0.2)
+
+
+def test_an_updates_witness_pairs_make_no_reference_cycle():
+    """The views of an update's witness pairs point at them, not the other way round: when the
+    update ends they go at once (not at the garbage collector's next pass, with the update's
+    query object and the controller)."""
+    import gc
+
+    from hom.sim.controller import _LazyWitness
+
+    lazy = _LazyWitness(object(), object(), np.eye(4))
+    views = (lazy.distances, lazy.contacts)
+    assert all(v.lazy is lazy for v in views)
+    assert not any(lazy is r2 for r in gc.get_referents(lazy) for r2 in gc.get_referents(r))

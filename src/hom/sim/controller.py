@@ -934,16 +934,24 @@ class HomController(LeafSystem):
 class _LazyWitness:
     """Witness pairs per finger number, each computed at most once per update."""
 
-    __slots__ = ("ctrl", "query", "X_WO", "_cache", "pair_distances", "distances", "contacts",
-                 "seconds")
+    __slots__ = ("ctrl", "query", "X_WO", "_cache", "pair_distances", "seconds")
 
     def __init__(self, ctrl: HomController, query, X_WO: np.ndarray):
         self.ctrl, self.query, self.X_WO = ctrl, query, X_WO
         self._cache: dict[int, WitnessPair] = {}
         self.pair_distances: dict = {}  # geometry id -> its distance to the object
-        self.distances = _Distances(self)
-        self.contacts = _Contacts(self)
         self.seconds = 0.0  # spent computing witness pairs (for the profile)
+
+    # The views are made when asked for, not kept: kept, they would make a reference cycle,
+    # and every update's witness pairs (with the update's query object and the controller)
+    # would wait for the garbage collector instead of going when the update ends.
+    @property
+    def distances(self) -> _Distances:
+        return _Distances(self)
+
+    @property
+    def contacts(self) -> _Contacts:
+        return _Contacts(self)
 
     def __getitem__(self, k: int) -> WitnessPair:
         w = self._cache.get(k)
