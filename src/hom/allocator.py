@@ -7,12 +7,13 @@ fifth of a screwdriver step's CPU time (``perf`` on a frozen state). mimalloc (t
 numbers to the bit. ``HOM_ALLOCATOR=mimalloc`` makes the ``hom`` command (and each benchmark)
 start again at once with mimalloc in ``LD_PRELOAD``.
 
-It is not the default: a process that runs several simulations one after another (the
-benchmarks, a test session) crashed with it about once in ten runs (a freed context under the
-controller's first Drake call, after the collector destroyed an earlier run's diagram), and
-never with glibc's allocator, also not under glibc's own double-free and invalid-free checks.
-Until that is understood, mimalloc is for single runs whose speed matters (``hom run``, one
-process per hand). Linux only: elsewhere, or without the wheel, the system allocator.
+It is not the default: a process that ran several simulations one after another (the
+benchmarks) crashed with it about once in ten runs (a freed context under the controller's
+first Drake call, after the collector destroyed an earlier run's diagram), and never with
+glibc's allocator, also not under glibc's own double-free and invalid-free checks. No crash
+in 52 such runs since each controller update's witness pairs stopped outliving it in a
+reference cycle; it stays opt-in until a longer soak. Linux only: elsewhere, or without the
+wheel, the system allocator.
 
 A process started with the preload drops it from its own environment again (:func:`forget`):
 other programs it starts (a browser, a compiler) get the environment they would have had
