@@ -115,16 +115,9 @@ def test_the_hom_command_preloads_mimalloc_when_asked(tmp_path: Path):
 _PICK = """
 import sys, numpy as np
 from hom.allocator import loaded
-from hom.commands import Timeline
 from hom.experiments import pinch_twist
 from hom.hands.search import load_hand
-from hom.sim.runner import advance, build_run
-cfg = load_hand("custom_a")
-tl = Timeline(pinch_twist.pick_phases(cfg))
-r = build_run(cfg, tl, align_object_to_pinch=pinch_twist.PAIR)
-advance(r, tl.total_duration, progress=False)
-log = r.controller.log
-r.close()
+log = pinch_twist.pick_up(load_hand("custom_a"))[0].controller.log
 np.savez(sys.argv[1], q=np.array([x.q for x in log]), v=np.array([x.v for x in log]),
          force=np.array([[x.force.get(k, np.nan) for k in (1, 2)] for x in log]),
          pose=np.array([x.object_pose for x in log]), allocator=loaded())

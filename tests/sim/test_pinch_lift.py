@@ -4,19 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from hom.commands import Timeline
 from hom.experiments import pinch_twist
 from hom.hands.search import load_hand
-from hom.sim.runner import advance, build_run
 
 
 def test_pinch_lift_custom_a():
     cfg = load_hand("custom_a")
-    tl = Timeline(pinch_twist.pick_phases(cfg))
-    r = build_run(cfg, tl, align_object_to_pinch=pinch_twist.PAIR)
-    advance(r, tl.total_duration, progress=False)
+    r, tl = pinch_twist.pick_up(cfg)
     log = r.controller.log
-    r.close()
     names = [n for _, n in tl.transitions]
     # Events fired: the fingers stopped by the anti-windup clamp before contact, then touched.
     assert names[:6] == ["settle", "close", "squeeze", "grip", "lift", "hold"]

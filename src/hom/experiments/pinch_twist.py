@@ -26,7 +26,7 @@ from hom.experiments.common import (
 )
 from hom.gcf import SEP
 from hom.hands.config import HandConfig
-from hom.sim.runner import palm_start_pose
+from hom.sim.runner import Run, advance, build_run, palm_start_pose
 
 NAME = "pinch-twist"
 PAIR = (1, 2)
@@ -69,6 +69,19 @@ def pick_phases(config: HandConfig, depth: float = PINCH_DEPTH) -> list[Phase]:
         Phase("lift", pinch_command(force=depth, palm_twist=lift), LIFT_S),
         Phase("hold", pinch_command(force=depth), 0.3),
     ]
+
+
+def pick_up(config: HandConfig) -> tuple[Run, Timeline]:
+    """The pick alone (:func:`pick_phases`: settle, close, squeeze, grip, lift, hold),
+    simulated to its end headless; the closed run (its log: ``run.controller.log``) and its
+    timeline."""
+    tl = Timeline(pick_phases(config))
+    r = build_run(config, tl, align_object_to_pinch=PAIR)
+    try:
+        advance(r, tl.total_duration, progress=False)
+    finally:
+        r.close()
+    return r, tl
 
 
 def timeline(config: HandConfig, half: float | None = None, rest: float | None = None) -> Timeline:
