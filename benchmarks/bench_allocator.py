@@ -25,15 +25,17 @@ from pathlib import Path
 import numpy as np
 from _report import emit, machine
 
+from hom import allocator as hom_allocator
+
 ALLOCATORS = ("system", "mimalloc")
 
 
 def _start(exp: str, hand: str, out: Path, allocator: str, cpu: int | None) -> subprocess.Popen:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("LD_PRELOAD", "HOM_ALLOCATOR_PRELOADED")}
-    env["HOM_ALLOCATOR"] = allocator
-    cmd = [sys.executable, "-c", "import sys; from hom.cli import entry; sys.exit(entry())",
-           "run", exp, "--hand", hand, "--out", str(out), "--jobs", "1"]
+    env = dict(os.environ)
+    hom_allocator.forget(env)  # a preload of ours in this process is not the child's
+    env[hom_allocator.CHOICE_ENV] = allocator
+    cmd = [sys.executable, "-m", "hom.cli", "run", exp, "--hand", hand, "--out", str(out),
+           "--jobs", "1"]
     pin = None if cpu is None else (lambda: os.sched_setaffinity(0, {cpu}))
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             preexec_fn=pin)

@@ -3,7 +3,6 @@ same run as alone; a bad hand reports its error and the others still finish."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 import pytest
 from test_cli import assert_clean_error, run_cli
 
+from hom import allocator
 from hom.errors import HomError
 from hom.sweep import child_command, parse_jobs, run_hands, usable_cpus
 
@@ -82,8 +82,8 @@ def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
     summary = json.loads((out / "summary.json").read_text())
     assert sorted(summary) == ["custom_a", "custom_b"]
     assert all(r["success"] for r in summary.values())
-    for h in ("custom_a", "custom_b"):  # the default allocator (hom.allocator: mimalloc opt-in)
-        want = "mimalloc" if os.environ.get("HOM_ALLOCATOR") == "mimalloc" else "system"
+    for h in ("custom_a", "custom_b"):  # the allocator asked for (hom.allocator: system unset)
+        want = allocator.choice()
         assert json.loads((out / h / "result.json").read_text())["allocator"] == want
 
 
