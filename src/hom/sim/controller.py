@@ -35,6 +35,8 @@ the plant's full actuation vector), ``palm_desired_state`` (out, for the palm ba
 from __future__ import annotations
 
 import time
+import traceback
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +53,7 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from hom.commands import Command, Observation, Timeline
+from hom.errors import HomError
 from hom.gcf import SEP, gcf_from_witness
 from hom.planner import STATUS_OPTIMAL, FingerPlanner, PlannerWeights
 from hom.sim import controller_kernels as kernels
@@ -209,6 +212,34 @@ def _bounding_sphere(shape, X_BG: np.ndarray) -> np.ndarray:
     return np.array([*(X_BG[:3, :3] @ c + X_BG[:3, 3]), r])
 
 
+def _weak(system: LeafSystem, name: str):
+    """``system.name`` as a callback for one of its own events or output ports: it holds
+    the system weakly, and a failure's traceback keeps none of its frames' locals.
+
+    A bound method would be kept by the system's C++ side, which is part of the Python
+    object: a cycle Python's collector cannot see, so the controller, with its log, would
+    outlive its run. (One weak reference look-up per call, ~0.1 us.)
+
+    Drake passes the callback wrappers of contexts its simulator owns. No such wrapper may
+    outlive the simulator: pybind11 would hand the stale wrapper out for the next context
+    made at the same address, and free that new context at once (a crash in a later run of
+    the same process). A traceback kept by the caller (``pytest.raises``, a REPL) would keep
+    it through the frames' locals, so they are cleared."""
+    ref = weakref.ref(system)
+    fn = getattr(type(system), name)
+
+    def call(*args):
+        try:
+            return fn(ref(), *args)
+        except BaseException as e:
+            traceback.clear_frames(e.__traceback__)
+            del args
+            raise
+
+    call.__name__ = name
+    return call
+
+
 class HomController(LeafSystem):
     """Relative-contact-velocity control of a hand-object mechanism (paper Methods B-D)."""
 
@@ -285,10 +316,10 @@ class HomController(LeafSystem):
         x0 = np.zeros(2 * nh + self.n_act + 12)
         x0[self._sl["theta"]] = self.q_start[self.hand_q]
         self._xd = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(CONTROL_PERIOD, 0.0, self._update)
-        self.DeclareVectorOutputPort("actuation", self.n_act, self._out_tau,
+        self.DeclarePeriodicDiscreteUpdateEvent(CONTROL_PERIOD, 0.0, _weak(self, "_update"))
+        self.DeclareVectorOutputPort("actuation", self.n_act, _weak(self, "_out_tau"),
                                      prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("palm_desired_state", 12, self._out_palm,
+        self.DeclareVectorOutputPort("palm_desired_state", 12, _weak(self, "_out_palm"),
                                      prerequisites_of_calc={self.xd_ticket()})
         self.T_palm_des = self.T_W_palm0.copy()
         self.commanded: Command = Command()
@@ -367,6 +398,26 @@ class HomController(LeafSystem):
     def _out_palm(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._xd).value()
         output.SetFromVector(np.concatenate([x[self._sl["palm_q"]], x[self._sl["palm_v"]]]))
+
+    # The record a finished run is read by: plain data, no Drake object.
+    KEPT_AFTER_RELEASE = frozenset({
+        "log", "timeline", "commanded", "marks", "watch", "gains", "weights", "q_start",
+        "lower", "upper", "hand_q", "hand_v", "nq", "nv", "n_act", "observe_tool_axis",
+        "T_W_palm0", "T_palm_des", "pinch_frame", "pusher_finger"})
+
+    def release(self) -> None:
+        """Drop every reference to the run's Drake objects; keep the record
+        (:attr:`KEPT_AFTER_RELEASE`: the log, the timeline, the limits, ...).
+
+        The diagram owns this system (its C++ side holds this Python object), and this
+        object held the diagram's plant, frames, ports and pydrake's reference-cycle peers
+        (which reach the diagram itself): a cycle through C++ that Python's collector cannot
+        see, so without this every run's diagram lived as long as the process (~29 MB for a
+        wuji free-motion run). Once released, the run cannot be simulated further.
+        """
+        kept = {k: v for k, v in vars(self).items() if k in self.KEPT_AFTER_RELEASE}
+        vars(self).clear()
+        vars(self).update(kept)
 
     # ------------------------------------------------------------------ helpers
     def weights_for(self, zero: tuple[str, ...]) -> PlannerWeights:
@@ -907,6 +958,7 @@ class HomController(LeafSystem):
         rec.theta_ref, rec.u_ref = theta_ref, u_ref
         rec.solve_s = t_solve
         rec.witness_s = witness.seconds
+        witness.end()  # an observation kept by a phase condition no longer holds the query
         rec.update_s = time.perf_counter() - t_wall
         self.log.append(rec)
         return EventStatus.Succeeded()
@@ -953,9 +1005,18 @@ class _LazyWitness:
     def contacts(self) -> _Contacts:
         return _Contacts(self)
 
+    def end(self) -> None:
+        """The update is over: let go of its query object (and so of its context); the
+        pairs computed so far stay readable."""
+        self.query = None
+
     def __getitem__(self, k: int) -> WitnessPair:
         w = self._cache.get(k)
         if w is None:
+            if self.query is None:
+                raise HomError(f"finger {k}'s witness pair was not computed during its update: "
+                               "an Observation's distances and contacts are read while the "
+                               "phase condition runs, not after")
             t = time.perf_counter()
             w = self._cache[k] = self.ctrl._witness(self.query, k, self.X_WO,
                                                     self.pair_distances)

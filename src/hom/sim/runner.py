@@ -33,9 +33,18 @@ class Run:
     controller: HomController
     cameras: list
 
+    closed: bool = False
+
     def close(self) -> None:
-        """Drop the estimator's surfaces (libigl trees) now rather than at interpreter exit."""
-        self.controller.surfaces = None
+        """End the run: its record stays (``controller.log``, ``controller.timeline``, the
+        simulator's context), its Drake objects can go.
+
+        The controller lets go of the plant, its frames and ports and the estimator's
+        surfaces (libigl trees; :meth:`HomController.release`): then, once nothing else holds
+        this run, the collector frees its diagram. Without it a process running several
+        simulations kept every one's diagram to its end."""
+        self.controller.release()
+        self.closed = True
 
 
 def palm_start_pose(config: HandConfig, obj: ObjectSpec, pregrasp=None) -> RigidTransform:
@@ -120,6 +129,8 @@ def advance(run: Run, t_end: float, *, progress: bool = True, label: str = "",
 
     With ``HOM_PROGRESS_FILE`` set (by :mod:`hom.sweep`, which runs hands side by side),
     every chunk also writes ``"<simulated time> <t_end>"`` to that file."""
+    if run.closed:
+        raise HomError("this run was closed (Run.close): build a new one with build_run")
     sim = run.simulator
     t0 = time.perf_counter()
     show = progress and sys.stderr.isatty()
