@@ -9,7 +9,7 @@ import pytest
 
 from hom import allocator
 
-# Run with mimalloc preloaded (HOM_ALLOCATOR=mimalloc python -m hom.allocator pytest), the
+# Run with mimalloc preloaded (`make test`: python -m hom.allocator pytest), the
 # programs the tests start (Chromium, hom itself) get the environment they would have had.
 allocator.forget()
 

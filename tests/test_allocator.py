@@ -1,5 +1,5 @@
-"""The allocator a run uses (``hom.allocator``): the C library's by default, mimalloc preloaded
-by the ``hom`` command with ``HOM_ALLOCATOR=mimalloc``, and the same physics to the bit."""
+"""The allocator a run uses (``hom.allocator``): mimalloc preloaded by the ``hom`` command by
+default, the C library's with ``HOM_ALLOCATOR=system``, and the same physics to the bit."""
 
 from __future__ import annotations
 
@@ -25,9 +25,12 @@ def _clean_env(**extra: str) -> dict[str, str]:
     return env
 
 
-def test_choice_defaults_to_the_system_and_rejects_unknown_names():
-    assert allocator.choice({}) == "system"
+def test_choice_defaults_to_mimalloc_and_rejects_unknown_names():
+    assert allocator.choice({}) == "mimalloc"
     assert allocator.choice({"HOM_ALLOCATOR": " MiMalloc "}) == "mimalloc"
+    assert allocator.choice({"HOM_ALLOCATOR": "System"}) == "system"
+    assert allocator.effective({"HOM_ALLOCATOR": "system"}) == "system"
+    assert allocator.effective({}) == ("mimalloc" if allocator.library() else "system")
     with pytest.raises(HomError, match="HOM_ALLOCATOR='tcmalloc' is not an allocator"):
         allocator.choice({"HOM_ALLOCATOR": "tcmalloc"})
 
@@ -45,9 +48,9 @@ def test_preload_env_puts_mimalloc_first_once():
                                  "HOM_ALLOCATOR": "mimalloc"})
     assert env["LD_PRELOAD"] == f"{lib}:/x/libfoo.so"
     assert env[allocator.MARK_ENV] == lib and env["PATH"] == "/bin"
-    # Nothing to do: the system allocator (asked for, or by default), or already started once.
+    assert allocator.preload_env({})["LD_PRELOAD"] == lib  # mimalloc by default
+    # Nothing to do: the system allocator asked for, or already started once.
     assert allocator.preload_env({"HOM_ALLOCATOR": "system"}) is None
-    assert allocator.preload_env({}) is None
     assert allocator.preload_env(env) is None
 
 
@@ -83,12 +86,12 @@ def test_programs_started_by_hom_do_not_inherit_the_preload():
 def test_module_runs_a_command_with_mimalloc_or_without():
     probe = [sys.executable, "-m", "hom.allocator", sys.executable, "-c",
              "from hom.allocator import loaded; print(loaded())"]
-    out = subprocess.run(probe, capture_output=True, text=True,
-                         env=_clean_env(HOM_ALLOCATOR="mimalloc"), check=True)
-    assert out.stdout.strip() == "mimalloc", out.stderr
-    for env in (_clean_env(HOM_ALLOCATOR="system"), _clean_env()):
+    for env in (_clean_env(HOM_ALLOCATOR="mimalloc"), _clean_env()):
         out = subprocess.run(probe, capture_output=True, text=True, env=env, check=True)
-        assert out.stdout.strip() == "system", out.stderr
+        assert out.stdout.strip() == "mimalloc", out.stderr
+    out = subprocess.run(probe, capture_output=True, text=True,
+                         env=_clean_env(HOM_ALLOCATOR="system"), check=True)
+    assert out.stdout.strip() == "system", out.stderr
     bad = subprocess.run([sys.executable, "-m", "hom.allocator", "/no/such/program"],
                          capture_output=True, text=True, env=_clean_env())
     assert bad.returncode == 2 and "cannot run '/no/such/program'" in bad.stderr
@@ -100,16 +103,16 @@ def test_a_bad_choice_is_one_clean_error():
 
 
 @linux
-def test_the_hom_command_preloads_mimalloc_when_asked(tmp_path: Path):
-    """``HOM_ALLOCATOR=mimalloc hom run ...``: the run's result says mimalloc (unset, the
-    system's: ``test_sweep``'s command-line run)."""
+def test_the_hom_command_preloads_mimalloc_unless_told_not_to(tmp_path: Path):
+    """``hom run ...``: the run's result says mimalloc; with ``HOM_ALLOCATOR=system``, the
+    system's (``test_sweep``'s command-line runs: the default)."""
     import json
 
     p = subprocess.run([sys.executable, "-m", "hom.cli", "run", "free-motion", "--hand",
                         "custom_a", "--out", str(tmp_path)], capture_output=True, text=True,
-                       env=_clean_env(HOM_ALLOCATOR="mimalloc"), timeout=600)
+                       env=_clean_env(HOM_ALLOCATOR="system"), timeout=600)
     assert p.returncode == 0, p.stderr
-    assert json.loads((tmp_path / "result.json").read_text())["allocator"] == "mimalloc"
+    assert json.loads((tmp_path / "result.json").read_text())["allocator"] == "system"
 
 
 _PICK = """

@@ -82,8 +82,8 @@ def test_cli_runs_listed_hands_side_by_side(tmp_path: Path):
     summary = json.loads((out / "summary.json").read_text())
     assert sorted(summary) == ["custom_a", "custom_b"]
     assert all(r["success"] for r in summary.values())
-    for h in ("custom_a", "custom_b"):  # the allocator asked for (hom.allocator: system unset)
-        want = allocator.choice()
+    for h in ("custom_a", "custom_b"):  # the allocator asked for (hom.allocator: mimalloc unset)
+        want = allocator.effective()
         assert json.loads((out / h / "result.json").read_text())["allocator"] == want
 
 

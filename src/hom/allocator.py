@@ -1,27 +1,29 @@
-"""The memory allocator a simulation runs with: the C library's, or mimalloc (opt-in).
+"""The memory allocator a simulation runs with: mimalloc (the default) or the C library's.
 
 A hydroelastic plant step allocates and frees thousands of small blocks (contact polygons,
 SAP constraints and their Jacobians): with glibc's allocator, ``malloc``/``free`` are about a
 fifth of a screwdriver step's CPU time (``perf`` on a frozen state). mimalloc (the
 ``cmeel-mimalloc`` wheel, a dependency) does the same work in less time and gives the same
-numbers to the bit. ``HOM_ALLOCATOR=mimalloc`` makes the ``hom`` command (and each benchmark)
-start again at once with mimalloc in ``LD_PRELOAD``.
+numbers to the bit. The ``hom`` command (and each benchmark) starts again at once with
+mimalloc in ``LD_PRELOAD``; ``HOM_ALLOCATOR=system`` keeps the C library's. Linux only:
+elsewhere, or without the wheel, the system allocator.
 
-It is not the default: a process that ran several simulations one after another (the
-benchmarks) crashed with it about once in ten runs (a freed context under the controller's
-first Drake call, after the collector destroyed an earlier run's diagram), and never with
-glibc's allocator, also not under glibc's own double-free and invalid-free checks. No crash
-in 52 such runs since each controller update's witness pairs stopped outliving it in a
-reference cycle; it stays opt-in until a longer soak. Linux only: elsewhere, or without the
-wheel, the system allocator.
+It was opt-in for one session: processes running several simulations one after another
+crashed with it about once in ten runs. The cause was ours, not mimalloc's: a Python wrapper
+of a context Drake passed to the controller outlived the simulator owning the context, and
+pybind11 handed that stale wrapper out for the next context made at the same address, freeing
+the new context at once (with glibc too, when one is kept on purpose: nineteenth session).
+mimalloc reuses a freed block of the same size sooner, so it met the stale address more often.
+The controller no longer leaves such wrappers behind (:mod:`hom.sim.controller`'s callbacks,
+``tests/sim/test_runner.py``).
 
 A process started with the preload drops it from its own environment again (:func:`forget`):
 other programs it starts (a browser, a compiler) get the environment they would have had
 (Chromium does not start with mimalloc preloaded), and a ``hom`` among them preloads mimalloc
 again by itself.
 
-    HOM_ALLOCATOR=mimalloc python -m hom.allocator COMMAND [ARGS...]
-        run COMMAND with mimalloc preloaded
+    python -m hom.allocator COMMAND [ARGS...]
+        run COMMAND with mimalloc preloaded (unless HOM_ALLOCATOR=system)
 """
 
 from __future__ import annotations
@@ -44,12 +46,18 @@ _LIBRARY = re.compile(r"libmimalloc\.so(\.\d+)*$")
 
 
 def choice(env: Mapping[str, str] = os.environ) -> str:
-    """The allocator asked for: ``HOM_ALLOCATOR``, ``system`` when unset."""
-    value = env.get(CHOICE_ENV, "").strip().lower() or "system"
+    """The allocator asked for: ``HOM_ALLOCATOR``, ``mimalloc`` when unset."""
+    value = env.get(CHOICE_ENV, "").strip().lower() or "mimalloc"
     if value not in CHOICES:
         raise HomError(f"{CHOICE_ENV}={env.get(CHOICE_ENV)!r} is not an allocator; set it to "
-                       f"{' or '.join(CHOICES)} (or unset it for the system's)")
+                       f"{' or '.join(CHOICES)} (or unset it for mimalloc)")
     return value
+
+
+def effective(env: Mapping[str, str] = os.environ) -> str:
+    """The allocator a ``hom`` started with ``env`` runs with: the choice, if it can be had
+    here (mimalloc needs Linux and the wheel's library)."""
+    return "mimalloc" if choice(env) == "mimalloc" and library() is not None else "system"
 
 
 def library() -> Path | None:
@@ -87,7 +95,7 @@ def _entries(value: str) -> list[str]:
 def preload_env(env: Mapping[str, str] = os.environ) -> dict[str, str] | None:
     """``env`` with mimalloc first in ``LD_PRELOAD``, or None when there is nothing to do.
 
-    Nothing to do: ``HOM_ALLOCATOR`` unset or ``system``, no library here, or a process of
+    Nothing to do: ``HOM_ALLOCATOR=system``, no library here, or a process of
     ours already started with it (``HOM_ALLOCATOR_PRELOADED`` set, whether or not the loader
     took it).
     """
@@ -136,7 +144,7 @@ def reexec(argv: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args:
-        print("usage: HOM_ALLOCATOR=mimalloc python -m hom.allocator COMMAND [ARGS...]",
+        print("usage: python -m hom.allocator COMMAND [ARGS...]",
               file=sys.stderr)
         return 2
     try:

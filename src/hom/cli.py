@@ -273,8 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def entry() -> int:
-    """The ``hom`` command; with ``HOM_ALLOCATOR=mimalloc`` it first starts again with mimalloc
-    preloaded (``hom.allocator``)."""
+    """The ``hom`` command: it first starts again with mimalloc preloaded (``hom.allocator``;
+    not with ``HOM_ALLOCATOR=system``)."""
     from hom import allocator
 
     try:
