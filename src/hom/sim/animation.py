@@ -27,6 +27,7 @@ from pydrake.geometry import (
 from pydrake.systems.framework import DiagramBuilder
 
 from hom.errors import HomError
+from hom.sim.lifetime import fresh_context
 
 FPS = 30.0
 PREFIX = "hom"
@@ -95,7 +96,7 @@ def record_animation(run, meshcat: Meshcat, *, fps: float = FPS, hand_path=None)
         MeshcatVisualizerParams(publish_period=1.0 / fps, role=Role.kIllustration,
                                 prefix=PREFIX, delete_on_initialization_event=False))
     diagram = builder.Build()
-    ctx = diagram.CreateDefaultContext()
+    ctx = fresh_context(diagram)
     pctx = info.plant.GetMyMutableContextFromRoot(ctx)
 
     meshcat.DeleteRecording()

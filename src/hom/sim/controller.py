@@ -35,8 +35,6 @@ the plant's full actuation vector), ``palm_desired_state`` (out, for the palm ba
 from __future__ import annotations
 
 import time
-import traceback
-import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,6 +56,7 @@ from hom.gcf import SEP, gcf_from_witness
 from hom.planner import STATUS_OPTIMAL, FingerPlanner, PlannerWeights
 from hom.sim import controller_kernels as kernels
 from hom.sim.finger_chains import FingerChains
+from hom.sim.lifetime import fresh_context, weak_callback
 from hom.sim.queries import (
     WitnessPair,
     contact_owners,
@@ -212,34 +211,6 @@ def _bounding_sphere(shape, X_BG: np.ndarray) -> np.ndarray:
     return np.array([*(X_BG[:3, :3] @ c + X_BG[:3, 3]), r])
 
 
-def _weak(system: LeafSystem, name: str):
-    """``system.name`` as a callback for one of its own events or output ports: it holds
-    the system weakly, and a failure's traceback keeps none of its frames' locals.
-
-    A bound method would be kept by the system's C++ side, which is part of the Python
-    object: a cycle Python's collector cannot see, so the controller, with its log, would
-    outlive its run. (One weak reference look-up per call, ~0.1 us.)
-
-    Drake passes the callback wrappers of contexts its simulator owns. No such wrapper may
-    outlive the simulator: pybind11 would hand the stale wrapper out for the next context
-    made at the same address, and free that new context at once (a crash in a later run of
-    the same process). A traceback kept by the caller (``pytest.raises``, a REPL) would keep
-    it through the frames' locals, so they are cleared."""
-    ref = weakref.ref(system)
-    fn = getattr(type(system), name)
-
-    def call(*args):
-        try:
-            return fn(ref(), *args)
-        except BaseException as e:
-            traceback.clear_frames(e.__traceback__)
-            del args
-            raise
-
-    call.__name__ = name
-    return call
-
-
 class HomController(LeafSystem):
     """Relative-contact-velocity control of a hand-object mechanism (paper Methods B-D)."""
 
@@ -255,7 +226,7 @@ class HomController(LeafSystem):
         # The scene's plant is also the dynamics model, evaluated in a context of its own.
         self.scene = scene
         self.plant = scene.plant
-        self.ctx = self.plant.CreateDefaultContext()
+        self.ctx = fresh_context(self.plant)
         self.timeline = timeline
         self.weights = weights or PlannerWeights.default()
         self.gains = gains or ControllerGains()
@@ -316,10 +287,10 @@ class HomController(LeafSystem):
         x0 = np.zeros(2 * nh + self.n_act + 12)
         x0[self._sl["theta"]] = self.q_start[self.hand_q]
         self._xd = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(CONTROL_PERIOD, 0.0, _weak(self, "_update"))
-        self.DeclareVectorOutputPort("actuation", self.n_act, _weak(self, "_out_tau"),
+        self.DeclarePeriodicDiscreteUpdateEvent(CONTROL_PERIOD, 0.0, weak_callback(self, "_update"))
+        self.DeclareVectorOutputPort("actuation", self.n_act, weak_callback(self, "_out_tau"),
                                      prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("palm_desired_state", 12, _weak(self, "_out_palm"),
+        self.DeclareVectorOutputPort("palm_desired_state", 12, weak_callback(self, "_out_palm"),
                                      prerequisites_of_calc={self.xd_ticket()})
         self.T_palm_des = self.T_W_palm0.copy()
         self.commanded: Command = Command()
@@ -335,7 +306,7 @@ class HomController(LeafSystem):
         """Constants of the update: geometry poses in their bodies, index forms, dynamics."""
         plant, scene = self.plant, self.scene
         inspector = scene.scene_graph.model_inspector()
-        ctx0 = plant.CreateDefaultContext()
+        ctx0 = fresh_context(plant)
 
         def pose_in(body, gid) -> np.ndarray:
             # X_BG = X_BF X_FG, F the body the geometry is registered to (welded to B).

@@ -21,6 +21,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable, JointIndex, RevoluteJoint, WeldJoint
 
 from hom.jit import njit, numba  # sets numba's cache dir (the user cache) before decorating
+from hom.sim.lifetime import fresh_context
 
 __all__ = ["FingerChains", "chain_kinematics"]
 
@@ -182,7 +183,7 @@ class FingerChains:
     def _check(self, palm_body, bodies, checks: int, seed: int) -> None:
         """Compare with Drake at the default and random joint configurations (to 1e-9)."""
         plant = self.plant
-        ctx = plant.CreateDefaultContext()
+        ctx = fresh_context(plant)
         rng = np.random.default_rng(seed)
         lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
         q0 = plant.GetPositions(ctx)

@@ -19,6 +19,7 @@ from hom.objects import ObjectSpec
 from hom.objects.cylinder import CylinderSpec
 from hom.planner import PlannerWeights
 from hom.sim.controller import ControllerGains, HomController
+from hom.sim.lifetime import fresh_context
 from hom.sim.scene import ContactSettings, SceneInfo, build_scene, object_pose_on_table
 from hom.sweep import PROGRESS_ENV
 
@@ -84,7 +85,7 @@ def build_run(config: HandConfig, timeline: Timeline, *, obj: ObjectSpec | None 
     builder = DiagramBuilder()
     sim = build_scene(builder, config, X_WP0, obj, settings, hand_path)
     plant = sim.plant
-    q_start_ctx = plant.CreateDefaultContext()
+    q_start_ctx = fresh_context(plant)
     q_hand = dict(config.healthy)
     q_hand.update(pregrasp.joints)
     for name, val in q_hand.items():

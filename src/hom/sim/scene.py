@@ -49,6 +49,7 @@ from hom.hands.description import prepare_urdf
 from hom.hands.search import GENERATED_PREFIX, require_description
 from hom.objects import ObjectSpec
 from hom.objects.cylinder import CylinderSpec
+from hom.sim.lifetime import fresh_context
 from hom.sim.materials import hydro_props
 
 PALM_JOINTS = ("palm_x", "palm_y", "palm_z", "palm_yaw", "palm_pitch", "palm_roll")
@@ -328,7 +329,7 @@ def _index(info: SceneInfo) -> None:
     info.palm_actuator_idx = np.array(
         [s for s, n in sorted(palm_act, key=lambda t: PALM_JOINTS.index(t[1]))])
 
-    ctx = plant.CreateDefaultContext()
+    ctx = fresh_context(plant)
     for f in cfg.fingers:
         joints = [plant.GetJointByName(j, info.hand) for j in f.joints]
         for j in joints:

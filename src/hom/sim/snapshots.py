@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
+from hom.sim.lifetime import fresh_context
 from hom.sim.render import add_camera, grab, look_at
 from hom.sim.scene import build_scene
 
@@ -25,7 +26,7 @@ def render_strip(run, frames: list[tuple[str, np.ndarray]], out: Path, width: in
     info = build_scene(builder, sim.config, sim.T_W_palm0, sim.obj_spec)
     # Frame the object where it is over the run (the hand holds it): the mean of its
     # positions in the frames, seen from the front right and a little above.
-    probe = info.plant.CreateDefaultContext()
+    probe = fresh_context(info.plant)
     centres = []
     for _, q in frames:
         info.plant.SetPositions(probe, q)
@@ -36,7 +37,7 @@ def render_strip(run, frames: list[tuple[str, np.ndarray]], out: Path, width: in
     cam = add_camera(builder, info.scene_graph, look_at(eye, target), width, height,
                      fov_y=np.pi / 4.0)
     diagram = builder.Build()
-    ctx = diagram.CreateDefaultContext()
+    ctx = fresh_context(diagram)
     pctx = info.plant.GetMyMutableContextFromRoot(ctx)
     tiles = []
     for label, q in frames:
