@@ -12,13 +12,7 @@ from hom.sim import controller as controller_module
 from hom.sim.runner import advance, build_run
 
 
-def test_a_closed_run_keeps_its_record_and_frees_its_diagram(monkeypatch):
-    """Before Run.close let go of the controller's Drake objects (and the controller's
-    callbacks held it weakly), every run's diagram lived as long as the process: the
-    diagram's C++ side held the controller, which held the diagram's plant. And no wrapper
-    of a context the controller was called with may outlive the simulator that owns the
-    context: pybind11 would hand that stale wrapper out for a new context made at the same
-    address, and the new context would be freed at once."""
+def _recording_contexts(monkeypatch) -> list:
     contexts = []
     update = controller_module.HomController._update
 
@@ -27,6 +21,17 @@ def test_a_closed_run_keeps_its_record_and_frees_its_diagram(monkeypatch):
         return update(self, context, discrete_state)
 
     monkeypatch.setattr(controller_module.HomController, "_update", recording)
+    return contexts
+
+
+def test_a_closed_run_keeps_its_record_and_frees_its_diagram(monkeypatch):
+    """Before Run.close let go of the controller's Drake objects (and the controller's
+    callbacks held it weakly), every run's diagram lived as long as the process: the
+    diagram's C++ side held the controller, which held the diagram's plant. And no wrapper
+    of a context the controller was called with may outlive the simulator that owns the
+    context: pybind11 would hand that stale wrapper out for a new context made at the same
+    address, and the new context would be freed at once."""
+    contexts = _recording_contexts(monkeypatch)
     r = build_run(load_hand("custom_a"), Timeline([Phase("settle", Command(), 0.02)]))
     advance(r, 0.02, progress=False)
     r.close()
@@ -46,18 +51,6 @@ def test_a_closed_run_keeps_its_record_and_frees_its_diagram(monkeypatch):
     assert owner() is None
     assert all(c() is None for c in contexts)
     assert [p() for p in parts] == [None] * len(parts)
-
-
-def _recording_contexts(monkeypatch) -> list:
-    contexts = []
-    update = controller_module.HomController._update
-
-    def recording(self, context, discrete_state):
-        contexts.append(weakref.ref(context))
-        return update(self, context, discrete_state)
-
-    monkeypatch.setattr(controller_module.HomController, "_update", recording)
-    return contexts
 
 
 def test_an_observation_kept_past_its_update_holds_no_context(monkeypatch):
