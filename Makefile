@@ -28,6 +28,7 @@ browser:
 	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
 	  >/dev/null 2>&1; } || echo "note: chromium not installed; the browser test will skip"
 
+# The tests run with the allocator the hom command uses (mimalloc, hom.allocator).
 test: $(STAMP) browser
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/python -m hom.allocator $(BIN)/pytest -q

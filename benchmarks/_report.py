@@ -25,8 +25,8 @@ def machine() -> dict:
 
 
 def with_allocator() -> None:
-    """Start this benchmark again with mimalloc preloaded, as the ``hom`` command does
-    (``hom.allocator``); with ``HOM_ALLOCATOR=system``, the C library's allocator."""
+    """Start this benchmark again with mimalloc preloaded, as the ``hom`` command runs
+    (``hom.allocator``; ``HOM_ALLOCATOR=system`` keeps the C library's)."""
     from hom import allocator
 
     allocator.reexec([sys.executable, *sys.argv])

@@ -9,8 +9,8 @@ import pytest
 
 from hom import allocator
 
-# Run with mimalloc preloaded (`make test`: python -m hom.allocator pytest), the
-# programs the tests start (Chromium, hom itself) get the environment they would have had.
+# `make test` runs pytest with mimalloc preloaded (hom.allocator); the programs the tests start
+# (Chromium, hom itself) get the environment they would have had: a hom preloads it again.
 allocator.forget()
 
 REPO = Path(__file__).resolve().parents[1]

@@ -14,8 +14,8 @@ of a context Drake passed to the controller outlived the simulator owning the co
 pybind11 handed that stale wrapper out for the next context made at the same address, freeing
 the new context at once (with glibc too, when one is kept on purpose: nineteenth session).
 mimalloc reuses a freed block of the same size sooner, so it met the stale address more often.
-The controller no longer leaves such wrappers behind (:mod:`hom.sim.controller`'s callbacks,
-``tests/sim/test_runner.py``).
+hom no longer leaves such wrappers behind, and checks each context it makes
+(:mod:`hom.sim.lifetime`).
 
 A process started with the preload drops it from its own environment again (:func:`forget`):
 other programs it starts (a browser, a compiler) get the environment they would have had
@@ -95,9 +95,8 @@ def _entries(value: str) -> list[str]:
 def preload_env(env: Mapping[str, str] = os.environ) -> dict[str, str] | None:
     """``env`` with mimalloc first in ``LD_PRELOAD``, or None when there is nothing to do.
 
-    Nothing to do: ``HOM_ALLOCATOR=system``, no library here, or a process of
-    ours already started with it (``HOM_ALLOCATOR_PRELOADED`` set, whether or not the loader
-    took it).
+    Nothing to do: ``HOM_ALLOCATOR=system``, no library here, or a process of ours already
+    started with it (``HOM_ALLOCATOR_PRELOADED`` set, whether or not the loader took it).
     """
     if choice(env) == "system" or env.get(MARK_ENV):
         return None
