@@ -20,16 +20,18 @@ rule out are queried; the per-finger GCF, eq. 1 and eq. 2 are one compiled call 
 of the update (θ_ref, τ into the discrete state) another (:mod:`hom.sim.controller_kernels`);
 ``C(q, v) - τ_g(q)`` is one inverse-dynamics call; what follows from the command alone (the
 fingers' order, sub-assemblies, planner weights) is kept while the command stays the same.
-In contact, a finger's centre of pressure costs three binding calls a contact polygon
-(pydrake 1.51 has no bulk accessors; :func:`hom.sim.queries.centre_of_pressure` gathers them
-with ``map``, no Python frame a face), its GCF origins, normal and filter period are one
-compiled call (:meth:`hom.sim.surfaces.ContactEstimator.contact_step`), and so are the
-impedance's ``J_C1ᵀ n`` and its torques. What remains is mostly Drake: signed-distance
-queries, those per-polygon calls, the mass matrix and inverse dynamics.
+In contact, the fingers' centres of pressure come from the plant's contact surfaces
+serialized in one call and read by a compiled kernel (:mod:`hom.sim.contact_message`; through
+the binding it was three calls a contact polygon, pydrake 1.51 having no bulk accessor), a
+finger's GCF origins, normal and filter period are one compiled call
+(:meth:`hom.sim.surfaces.ContactEstimator.contact_step`), and so are the impedance's
+``J_C1ᵀ n`` and its torques. What remains is mostly Drake: signed-distance queries, building
+the contact message, the mass matrix and inverse dynamics.
 
-Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``contact_results``
-(in, the plant's, for the hydroelastic contact surfaces), ``actuation`` (out,
-the plant's full actuation vector), ``palm_desired_state`` (out, for the palm base PD).
+Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``contact_message``
+(in, the plant's hydroelastic contact surfaces as Drake's ``lcmt_contact_results_for_viz``:
+:func:`hom.sim.contact_message.add_contact_message`), ``actuation`` (out, the plant's full
+actuation vector), ``palm_desired_state`` (out, for the palm base PD).
 """
 
 from __future__ import annotations
@@ -40,7 +42,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import QueryObject
-from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import (
     ForceElementIndex,
     JacobianWrtVariable,
@@ -55,14 +56,10 @@ from hom.errors import HomError
 from hom.gcf import SEP, gcf_from_witness
 from hom.planner import STATUS_OPTIMAL, FingerPlanner, PlannerWeights
 from hom.sim import controller_kernels as kernels
+from hom.sim.contact_message import ContactMessageReader, ContactOwners, message_model
 from hom.sim.finger_chains import FingerChains
 from hom.sim.lifetime import fresh_context, weak_callback
-from hom.sim.queries import (
-    WitnessPair,
-    contact_owners,
-    contact_patches_by_owner,
-    plant_contact_surfaces,
-)
+from hom.sim.queries import WitnessPair
 from hom.sim.scene import SceneInfo, finger_geometries
 from hom.spatial import cross3, exp_twist, inv_T, log_so3, rpy_from_rotation
 from hom.subassembly import (
@@ -135,7 +132,7 @@ class _Plan:
     guided: tuple[int, ...]  # free and pusher fingers (the pinch observations)
     palm_moves: bool  # a nonzero palm twist
     v_sep_shared: float | None  # the pinch's common v_sep,ref (None without a pinch)
-    contact_owner: dict  # geometry id -> finger number, of the commanded fingers (patches)
+    contact_owner: ContactOwners  # the commanded fingers' geometries (contact patches)
 
 
 @dataclass(slots=True)
@@ -250,7 +247,7 @@ class HomController(LeafSystem):
         self.lower, self.upper = lower, upper
         healthy_all = np.clip(np.array([cfg.healthy.get(n, 0.0) for n in names]), lower, upper)
         self.obj_id = tuple(scene.object_ids)  # the object's geometries (convex parts)
-        self._obj_set = set(self.obj_id)
+        self._obj_set = {g.get_value() for g in self.obj_id}  # geometry id values
         self.fingers: list[_Finger] = []
         for k, fi in enumerate(scene.fingers, start=1):
             hp = np.array([pos[j] for j in fi.joint_names])
@@ -275,7 +272,8 @@ class HomController(LeafSystem):
         self.query_port = self.DeclareAbstractInputPort(
             "query", AbstractValue.Make(QueryObject()))
         self.contact_port = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults()))
+            "contact_message", message_model(scene.plant))
+        self._contact_reader = ContactMessageReader()
         nh = len(names)
         # Discrete state: [theta_ref (nh), u_ref (nh), tau (n_act), palm q_des (6), palm v_des (6)]
         self._sl = {
@@ -561,7 +559,8 @@ class HomController(LeafSystem):
             guided=tuple(k for k, fc in cmd.fingers.items() if fc.mode in ("free", "pusher")),
             palm_moves=bool(np.any(cmd.palm_twist)),
             v_sep_shared=shared_separation(cmd, "pinch"),
-            contact_owner=contact_owners({f.number: set(f.geom_ids) for f, _ in active}))
+            contact_owner=ContactOwners({g.get_value(): f.number for f, _ in active
+                                         for g in f.geom_ids}, self._obj_set))
         self._plan_cache = plan
         return plan
 
@@ -782,12 +781,17 @@ class HomController(LeafSystem):
         # Hydroelastic contact patches, only when a commanded finger is near the object.
         patches = {}
         tg = time.perf_counter()
+        tw = witness.seconds
         near = self.gains.contact_query_distance
         if any(witness[f.number].distance < near for f, _, _ in active):
-            surfaces = plant_contact_surfaces(self.contact_port.Eval(context))
-            patches = contact_patches_by_owner(surfaces, plan.contact_owner, self._obj_set)
+            reader = self._contact_reader
+            patches = reader.patches(reader.serialize(self.contact_port.EvalAbstract(context)),
+                                     plan.contact_owner)
             rec.n_polygons = sum(p.n_faces for p in patches.values())
-        rec.gcf_s = rec.patch_s = time.perf_counter() - tg
+        rec.gcf_s = time.perf_counter() - tg
+        # (the witness pairs this test computed are the queries', not the patches')
+        rec.witness_gcf_s = witness.seconds - tw
+        rec.patch_s = rec.gcf_s - rec.witness_gcf_s
         v_sep_shared = plan.v_sep_shared
         t_solve = 0.0
         imp: dict[int, tuple[float, np.ndarray]] = {}  # finger -> (force, J_C1^T n)

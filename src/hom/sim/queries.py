@@ -72,6 +72,10 @@ class ContactPatch:
 def centre_of_pressure(surface, finger_side_is_M: bool) -> ContactPatch:
     """Pressure-weighted centroid of a hydroelastic contact surface's faces (Methods B).
 
+    Through the binding, a surface at a time. The controller reads the same, to rounding, for
+    all surfaces at once from the plant's contact message (:mod:`hom.sim.contact_message`,
+    ~6x cheaper); this is that path's reference.
+
     Drake exposes faces, their areas and the pressure field, not the centre of pressure. For a
     linear field on a face the face's mean pressure is its value at the centroid, so
     ``CoP = Σ A_f p(c_f) c_f / Σ A_f p(c_f)``.
@@ -174,6 +178,12 @@ def contact_patches_by_owner(surfaces, owner: dict, obj: set) -> dict:
         # Normals point out of N into M: out of the object when the object is N.
         patch = centre_of_pressure(s, finger_side_is_M=finger_is_m)
         merged.setdefault(k, []).append(patch)
+    return merge_patches(merged)
+
+
+def merge_patches(merged: dict[int, list[ContactPatch]]) -> dict[int, ContactPatch]:
+    """Per finger number, its patches (one per geometry pair in contact) merged into one,
+    weighted by their pressure integrals."""
     out = {}
     for k, patches in merged.items():
         if len(patches) == 1:  # the general merge below on one patch, to the bit

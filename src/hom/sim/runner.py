@@ -18,6 +18,7 @@ from hom.hands.config import HandConfig
 from hom.objects import ObjectSpec
 from hom.objects.cylinder import CylinderSpec
 from hom.planner import PlannerWeights
+from hom.sim.contact_message import add_contact_message
 from hom.sim.controller import ControllerGains, HomController
 from hom.sim.lifetime import fresh_context
 from hom.sim.scene import ContactSettings, SceneInfo, build_scene, object_pose_on_table
@@ -106,8 +107,8 @@ def build_run(config: HandConfig, timeline: Timeline, *, obj: ObjectSpec | None 
         ctrl.surfaces = ContactEstimator(sim, list(range(1, len(sim.fingers) + 1)))
     builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
     builder.Connect(sim.scene_graph.get_query_output_port(), ctrl.GetInputPort("query"))
-    builder.Connect(plant.get_contact_results_output_port(),
-                    ctrl.GetInputPort("contact_results"))
+    builder.Connect(add_contact_message(builder, plant).get_output_port(0),
+                    ctrl.GetInputPort("contact_message"))
     builder.Connect(ctrl.GetOutputPort("actuation"), plant.get_actuation_input_port())
     builder.Connect(ctrl.GetOutputPort("palm_desired_state"),
                     plant.get_desired_state_input_port(sim.palm_base))
