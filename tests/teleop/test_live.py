@@ -142,3 +142,21 @@ def test_buttons_and_bad_moments(session, meshcat, tmp_path, monkeypatch):
     click(m, "Zero sliders")
     session.step()
     assert m.GetSliderValue(f"{F2} sep [mm/s]") == 0.0
+
+
+def test_a_reset_frees_the_replaced_run(session):
+    """Resets once kept every replaced run (diagram, Meshcat visualizer and all) for the life
+    of the process; closed, a replaced run's diagram goes."""
+    import gc
+    import weakref
+
+    session.serve(0.05)
+    old = session.run
+    parts = [weakref.ref(o) for o in (old.diagram, old.simulator, old.sim.plant)]
+    session.reset()
+    assert session.run is not old and old.closed and session.t == 0.0
+    del old
+    gc.collect()
+    assert [p() for p in parts] == [None] * len(parts)
+    session.serve(0.05)  # the new run simulates
+    assert session.errors == [] and session.t == pytest.approx(0.05)

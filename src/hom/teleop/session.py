@@ -33,12 +33,6 @@ RECORD = "Record (save session)"
 ZERO = "Zero sliders"
 BUTTONS = (PAUSE, RESET, RECORD, ZERO)
 
-# Runs replaced by Reset (or closed) stay referenced for the life of the process: pydrake
-# wrappers of a destroyed diagram's systems can otherwise be matched to new systems built
-# at the same addresses (seen as context mismatches and crashes after several resets).
-_RETIRED: list = []
-
-
 def hand_reference(config: HandConfig) -> str:
     """How a recording names the hand: its builtin name, else its config's absolute path."""
     from hom.hands.search import builtin_hand_names, load_hand
@@ -138,8 +132,10 @@ class TeleopSession:
     def reset(self) -> None:
         """A fresh run from the pregrasp with a fresh (empty) recording."""
         if self.run is not None:
+            # (Closed, the run lets go of its diagram: hom.sim.runner.Run.close. Resets once
+            # kept every replaced run, +13 MB each, for fear of stale pydrake wrappers; their
+            # cause is handled in hom.sim.lifetime.)
             self.run.close()
-            _RETIRED.append(self.run)
         self.timeline = LiveTimeline(self.read_command())
         self.run = build_run(self.config, self.timeline, obj=self.obj,
                              hand_path=self.hand_path, extra=visualizer_hook(self.meshcat))
@@ -211,4 +207,3 @@ class TeleopSession:
     def close(self) -> None:
         if self.run is not None:
             self.run.close()
-            _RETIRED.append(self.run)
