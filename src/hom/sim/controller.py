@@ -274,6 +274,7 @@ class HomController(LeafSystem):
         self.contact_port = self.DeclareAbstractInputPort(
             "contact_message", message_model(scene.plant))
         self._contact_reader = ContactMessageReader()
+        self._owners_cache: dict[tuple[int, ...], ContactOwners] = {}
         nh = len(names)
         # Discrete state: [theta_ref (nh), u_ref (nh), tau (n_act), palm q_des (6), palm v_des (6)]
         self._sl = {
@@ -559,10 +560,19 @@ class HomController(LeafSystem):
             guided=tuple(k for k, fc in cmd.fingers.items() if fc.mode in ("free", "pusher")),
             palm_moves=bool(np.any(cmd.palm_twist)),
             v_sep_shared=shared_separation(cmd, "pinch"),
-            contact_owner=ContactOwners({g.get_value(): f.number for f, _ in active
-                                         for g in f.geom_ids}, self._obj_set))
+            contact_owner=self._contact_owners(tuple(f for f, _ in active)))
         self._plan_cache = plan
         return plan
+
+    def _contact_owners(self, fingers: tuple) -> ContactOwners:
+        """The contact patches' owners for these fingers, built once per set of fingers (a
+        timeline may make a new command every update)."""
+        key = tuple(f.number for f in fingers)
+        owners = self._owners_cache.get(key)
+        if owners is None:
+            owners = self._owners_cache[key] = ContactOwners(
+                {g.get_value(): f.number for f in fingers for g in f.geom_ids}, self._obj_set)
+        return owners
 
     def _impedance(self, imp, forces) -> np.ndarray:
         """Joint torques of the impedance controller: force ``F`` at ``C1`` along its normal.
