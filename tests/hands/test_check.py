@@ -15,8 +15,24 @@ def _names(report):
     return [i.name for i in report.items]
 
 
-def test_check_passes_on_custom_a(capsys):
+def test_check_passes_on_custom_a(monkeypatch):
+    import gc
+    import weakref
+
+    from hom.hands import check as check_module
+
+    plants = []
+    build = check_module.build_scene
+
+    def spy(*args, **kwargs):
+        info = build(*args, **kwargs)
+        plants.append(weakref.ref(info.plant))
+        return info
+
+    monkeypatch.setattr(check_module, "build_scene", spy)
     report = check_hand(load_hand("custom_a"), move_s=0.15)
+    gc.collect()
+    assert len(plants) == 1 and plants[0]() is None  # its diagram went (it lived for good)
     assert report.ok, report.text()
     names = _names(report)
     assert names[:3] == ["loads", "masses and inertias", "size"]

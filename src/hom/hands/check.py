@@ -27,6 +27,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from hom.hands.config import HandConfig
 from hom.hands.description import prepare_description
 from hom.hands.search import require_description
+from hom.sim.lifetime import weak_callback
 from hom.sim.scene import SceneInfo, build_scene
 
 PALM_HEIGHT = 0.6  # m above the table: nothing but the hand itself within reach
@@ -76,21 +77,31 @@ class JointPd(LeafSystem):
 
     def __init__(self, info: SceneInfo, kp: float, kd: float):
         super().__init__()
-        self.info = info
         plant = info.plant
+        # Indices only, no Drake object, and a weak callback (hom.sim.lifetime): the
+        # diagram's C++ side holds this system, so a reference back would keep the whole
+        # diagram alive to the end of the process.
         self.nq = plant.num_positions()
+        self.q_idx = np.asarray(info.hand_q_idx)
+        self.v_idx = self.nq + np.asarray(info.hand_v_idx)
+        self.act_idx = np.asarray(info.hand_actuator_idx)
         self.kp, self.kd = kp, kd
-        self.q_d = np.zeros(len(info.hand_q_idx))
+        self.q_d = np.zeros(len(self.q_idx))
         self.state = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities())
-        self.DeclareVectorOutputPort("actuation", plant.num_actuators(), self._calc)
+        self.DeclareVectorOutputPort("actuation", plant.num_actuators(),
+                                     weak_callback(self, "_calc"))
+
+    def release(self) -> None:
+        """Let the diagram go (:meth:`hom.sim.controller.HomController.release`'s reason:
+        pydrake's reference-cycle peers in this object's dict reach the diagram, whose C++
+        side holds this object; Python's collector cannot see that cycle)."""
+        vars(self).clear()
 
     def _calc(self, context, out: BasicVector) -> None:
         x = self.state.Eval(context)
-        q = x[self.info.hand_q_idx]
-        v = x[self.nq + self.info.hand_v_idx]
         u = np.zeros(out.size())
-        u[self.info.hand_actuator_idx] = self.kp * (self.q_d - q) - self.kd * v
+        u[self.act_idx] = self.kp * (self.q_d - x[self.q_idx]) - self.kd * x[self.v_idx]
         out.SetFromVector(u)
 
 
@@ -189,6 +200,19 @@ def check_hand(config: HandConfig, hand_path: list[str] | None = None,
     armature = config.armature + 1e-4
     kp = config.effort_limit / 0.25
     pd = builder.AddSystem(JointPd(info, kp, 2.0 * np.sqrt(kp * armature)))
+    try:
+        _self_test(config, info, builder, pd, report, move_s)
+    finally:
+        pd.release()  # the diagram goes with this call
+    report.seconds = time.perf_counter() - t0
+    return report
+
+
+def _self_test(config: HandConfig, info: SceneInfo, builder: DiagramBuilder, pd: JointPd,
+               report: CheckReport, move_s: float) -> None:
+    """:func:`check_hand` once the joint PD is in the builder: rest contacts, moves."""
+    plant = info.plant
+    n_dof = len(info.hand_q_idx)
     palm_hold = builder.AddSystem(ConstantVectorSource(np.zeros(12)))
     builder.Connect(plant.get_state_output_port(), pd.state)
     builder.Connect(pd.get_output_port(), plant.get_actuation_input_port())
@@ -253,8 +277,6 @@ def check_hand(config: HandConfig, hand_path: list[str] | None = None,
         if touched:
             detail += f"; contact {', '.join(sorted(touched))}"
         report.add(f"finger {f.name} moves without contact", ok, detail)
-    report.seconds = time.perf_counter() - t0
-    return report
 
 
 __all__ = ["CheckItem", "CheckReport", "check_hand"]
