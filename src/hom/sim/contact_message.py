@@ -233,21 +233,6 @@ def surface_patches(b, out):
     return nh
 
 
-def _message_system(plant) -> ContactResultsToLcmSystem:
-    drake_log = logging.getLogger("drake")  # its note on bodies with several geometries
-    level = drake_log.level  # is for viewers
-    drake_log.setLevel(logging.ERROR)
-    try:
-        return ContactResultsToLcmSystem(plant)
-    finally:
-        drake_log.setLevel(level)
-
-
-def message_model(plant) -> AbstractValue:
-    """A model value of the message (for an input port that reads it)."""
-    return _message_system(plant).get_output_port(0).Allocate()
-
-
 @njit(numba.void(numba.float64[:, ::1], numba.int64, numba.int64[::1], numba.int64[::1],
                  numba.int64[::1], numba.float64[:, ::1]), cache=True, error_model="numpy")
 def merge_by_finger(rows, n, owner_ids, owner_slot, obj_ids, out):
@@ -308,6 +293,21 @@ class ContactOwners:
         self.owner_slot = np.array([slot[k] for k in owner.values()], np.int64)
         self.obj_ids = np.array(sorted(obj), np.int64)
         self.merged = np.empty((len(self.fingers), 9))
+
+
+def _message_system(plant) -> ContactResultsToLcmSystem:
+    drake_log = logging.getLogger("drake")  # its note on bodies with several geometries
+    level = drake_log.level  # is for viewers
+    drake_log.setLevel(logging.ERROR)
+    try:
+        return ContactResultsToLcmSystem(plant)
+    finally:
+        drake_log.setLevel(level)
+
+
+def message_model(plant) -> AbstractValue:
+    """A model value of the message (for an input port that reads it)."""
+    return _message_system(plant).get_output_port(0).Allocate()
 
 
 def add_contact_message(builder, plant):

@@ -74,7 +74,7 @@ def centre_of_pressure(surface, finger_side_is_M: bool) -> ContactPatch:
 
     Through the binding, a surface at a time. The controller reads the same, to rounding, for
     all surfaces at once from the plant's contact message (:mod:`hom.sim.contact_message`,
-    ~6x cheaper); this is that path's reference.
+    4-6x cheaper); this is that path's reference.
 
     Drake exposes faces, their areas and the pressure field, not the centre of pressure. For a
     linear field on a face the face's mean pressure is its value at the centroid, so
