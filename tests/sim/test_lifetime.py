@@ -3,7 +3,7 @@
 import pytest
 
 from hom.errors import HomError
-from hom.sim.lifetime import fresh_context, weak_callback
+from hom.sim.lifetime import fresh_context, release, weak_callback
 
 
 def test_fresh_context_gives_new_contexts():
@@ -82,3 +82,14 @@ def test_a_context_wrapper_already_in_use_is_a_clear_error():
     the first use of one crashed the process (glibc's allocator)."""
     with pytest.raises(HomError, match="returned a Python wrapper already in use"):
         fresh_context(_HandsOutAKeptObject())
+
+
+def test_release_keeps_only_the_named_attributes():
+    from pydrake.systems.framework import LeafSystem
+
+    s = LeafSystem()
+    s.log, s.plant, s.ports = [1, 2], object(), (3,)
+    release(s, frozenset({"log"}))
+    assert vars(s) == {"log": [1, 2]}
+    release(s)
+    assert vars(s) == {}

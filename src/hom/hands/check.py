@@ -27,7 +27,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from hom.hands.config import HandConfig
 from hom.hands.description import prepare_description
 from hom.hands.search import require_description
-from hom.sim.lifetime import weak_callback
+from hom.sim.lifetime import release, weak_callback
 from hom.sim.scene import SceneInfo, build_scene
 
 PALM_HEIGHT = 0.6  # m above the table: nothing but the hand itself within reach
@@ -93,10 +93,8 @@ class JointPd(LeafSystem):
                                      weak_callback(self, "_calc"))
 
     def release(self) -> None:
-        """Let the diagram go (:meth:`hom.sim.controller.HomController.release`'s reason:
-        pydrake's reference-cycle peers in this object's dict reach the diagram, whose C++
-        side holds this object; Python's collector cannot see that cycle)."""
-        vars(self).clear()
+        """Let the diagram go (:func:`hom.sim.lifetime.release`)."""
+        release(self)
 
     def _calc(self, context, out: BasicVector) -> None:
         x = self.state.Eval(context)

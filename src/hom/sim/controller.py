@@ -58,7 +58,7 @@ from hom.planner import STATUS_OPTIMAL, FingerPlanner, PlannerWeights
 from hom.sim import controller_kernels as kernels
 from hom.sim.contact_message import ContactMessageReader, ContactOwners, message_model
 from hom.sim.finger_chains import FingerChains
-from hom.sim.lifetime import fresh_context, weak_callback
+from hom.sim.lifetime import fresh_context, release, weak_callback
 from hom.sim.queries import WitnessPair
 from hom.sim.scene import SceneInfo, finger_geometries
 from hom.spatial import cross3, exp_twist, inv_T, log_so3, rpy_from_rotation
@@ -379,15 +379,11 @@ class HomController(LeafSystem):
         """Drop every reference to the run's Drake objects; keep the record
         (:attr:`KEPT_AFTER_RELEASE`: the log, the timeline, the limits, ...).
 
-        The diagram owns this system (its C++ side holds this Python object), and this
-        object held the diagram's plant, frames, ports and pydrake's reference-cycle peers
-        (which reach the diagram itself): a cycle through C++ that Python's collector cannot
-        see, so without this every run's diagram lived as long as the process (~29 MB for a
-        wuji free-motion run). Once released, the run cannot be simulated further.
+        Without it every run's diagram lived as long as the process (~29 MB for a wuji
+        free-motion run; :func:`hom.sim.lifetime.release`). Once released, the run cannot be
+        simulated further.
         """
-        kept = {k: v for k, v in vars(self).items() if k in self.KEPT_AFTER_RELEASE}
-        vars(self).clear()
-        vars(self).update(kept)
+        release(self, self.KEPT_AFTER_RELEASE)
 
     # ------------------------------------------------------------------ helpers
     def weights_for(self, zero: tuple[str, ...]) -> PlannerWeights:

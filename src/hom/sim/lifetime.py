@@ -11,8 +11,8 @@ size sooner than glibc, meets the stale address more often; glibc meets it too.
 hom keeps clear of it in three ways: a system's callbacks leave no wrapper of their arguments
 behind (:func:`weak_callback`, and the controller's witness pairs let go of the update's query
 object when the update ends); a closed run's diagram goes with the run
-(:meth:`hom.sim.runner.Run.close`); and :func:`fresh_context` checks each context made, so a
-breach (a system of a user's, say) is one clear error instead of a crash.
+(:meth:`hom.sim.runner.Run.close`, :func:`release`); and :func:`fresh_context` checks each
+context made, so a breach (a system of a user's, say) is one clear error instead of a crash.
 """
 
 from __future__ import annotations
@@ -72,3 +72,16 @@ def weak_callback(system, name: str):
 
     call.__name__ = name
     return call
+
+
+def release(system, keep: frozenset[str] = frozenset()) -> None:
+    """Drop every attribute of a Python system but those named in ``keep``.
+
+    The diagram owns the system (its C++ side holds this Python object), and the object's
+    attributes hold the diagram's plant, frames, ports and pydrake's reference-cycle peers
+    (which reach the diagram itself): a cycle through C++ that Python's collector cannot see,
+    so the diagram would live as long as the process. Once released, the system cannot run.
+    """
+    kept = {k: v for k, v in vars(system).items() if k in keep}
+    vars(system).clear()
+    vars(system).update(kept)
