@@ -12,7 +12,7 @@ the same thing. All values are SI.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -130,7 +130,9 @@ class Observation:
     distances: dict[int, float]
     in_contact: dict[int, bool]
     object_height: float
-    extra: dict[str, float] = field(default_factory=dict)
+    # named values (``pinch_angle``, ``facing_3``, ...): a mapping; the controller's
+    # computes each group of them when a condition first reads it (hom.sim.observations)
+    extra: Mapping[str, float] = field(default_factory=dict)
     object_pose: np.ndarray | None = None  # X_WO (4x4), the object's world pose
     palm_pose: np.ndarray | None = None  # X_WP (4x4), the palm's world pose
 

@@ -90,6 +90,11 @@ def tilt_about(x_W: np.ndarray, z_W: np.ndarray) -> float:
     return float(np.arctan2(cross3(up, z_W) @ x_W, up @ z_W))
 
 
+# The names of :func:`pusher_guidance`'s values.
+GUIDANCE_NAMES = ("along", "facing", "below", "side", "to_push_y", "to_push_z", "down_y",
+                  "down_z", "around_y", "around_z")
+
+
 def pusher_guidance(x_W: np.ndarray, o_W: np.ndarray, axis_W: np.ndarray, d_W: np.ndarray,
                     p_W0: np.ndarray, n_W: np.ndarray, y_hint_W: np.ndarray) -> dict[str, float]:
     """Where a free finger is relative to the pinch, for a finger about to become a pusher.

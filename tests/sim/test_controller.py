@@ -412,7 +412,10 @@ def test_tool_axis_observations_point_a_free_finger_across_to_the_axis():
     assert np.allclose(R @ off, -0.003 * side, atol=1e-12)
     assert off[0] == pytest.approx(0.0, abs=1e-12)  # across: no part along the normal
     assert out["axis_distance_2"] == pytest.approx(0.003)
-    assert "azimuth_2" in out and "circ_y_2" in out
+    assert "circ_y_2" in out and "azimuth_2" not in out
+    out = HomController._azimuth_observations(stub, {2: WitnessPair(0.008, p1, p0, n)}, X_WO,
+                                              plan)
+    assert set(out) == {"azimuth_2"}
 
 
 def test_a_touching_finger_s_azimuth_is_where_it_touches_not_its_witness():
@@ -431,11 +434,11 @@ def test_a_touching_finger_s_azimuth_is_where_it_touches_not_its_witness():
     r = 0.006
     p0 = np.array([r * np.cos(0.3), r * np.sin(0.3), 0.05])  # witness at 0.3 rad
     w = {1: WitnessPair(-0.001, p0, p0, -p0 / np.linalg.norm(p0))}
-    out = HomController._tool_axis_observations(stub, w, X_WO, plan)
+    out = HomController._azimuth_observations(stub, w, X_WO, plan)
     assert out["azimuth_1"] == pytest.approx(0.3)
     touched = np.array([r * np.cos(-0.2), r * np.sin(-0.2), 0.04])
     stub.log.append(SimpleNamespace(action_point={1: touched}))  # the last update's record
-    out = HomController._tool_axis_observations(stub, w, X_WO, plan)
+    out = HomController._azimuth_observations(stub, w, X_WO, plan)
     assert out["azimuth_1"] == pytest.approx(-0.2)
 
 

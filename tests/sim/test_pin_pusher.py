@@ -110,21 +110,82 @@ def _timeline_until(cfg, last: str):
     return tl
 
 
-def test_pusher_turns_the_cylinder_away_from_the_palm(tmp_path):
-    """End to end (custom B): pick, ease the pinch, finger 3 touches below the pinch and its
-    push (eq. 3, s = 40 deg/s) turns the cylinder about the pinch axis, away from the palm,
-    while the pinch holds it."""
+@pytest.fixture(scope="module")
+def first_push(tmp_path_factory):
+    """custom B's pin-pusher to the end of its first push, run once for the tests below; the
+    controller's named observations checked against their eager values on the way
+    (:func:`_checked_observations`)."""
     from dataclasses import replace
 
     from hom.experiments import pin_pusher as pp
     from hom.experiments.common import execute
     from hom.hands.pusher_pregrasp import pusher_pregrasp
     from hom.hands.search import load_hand
+    from hom.sim import controller
 
     cfg = load_hand("custom_b")
     cfg = replace(cfg, pregrasp=pusher_pregrasp(cfg).pregrasp)
-    ex = execute(pp.NAME, cfg, _timeline_until(cfg, "push_1"), tmp_path, progress=False,
-                 align_object_to_pinch=pp.PAIR)
+    made: list = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(controller, "LazyObservations", _checked_observations(made))
+        ex = execute(pp.NAME, cfg, _timeline_until(cfg, "push_1"),
+                     tmp_path_factory.mktemp("first_push"), progress=False,
+                     align_object_to_pinch=pp.PAIR)
+    return ex, made
+
+
+def _checked_observations(made: list):
+    """A :class:`hom.sim.observations.LazyObservations` that also computes every group at
+    the update's start (as the controller did before they were lazy) and records each name
+    read (``None``: absent)."""
+    from hom.sim.observations import LazyObservations
+
+    class Checked(LazyObservations):
+        __slots__ = ("eager", "read")
+
+        def __init__(self, eager, groups):
+            super().__init__(eager, groups)
+            self.eager = dict(eager)
+            for _, compute in groups:
+                self.eager.update(compute())
+            self.read: dict = {}
+            made.append(self)
+
+        def __getitem__(self, key):
+            try:
+                v = super().__getitem__(key)
+            except KeyError:
+                self.read[key] = None
+                raise
+            self.read[key] = v
+            return v
+
+    return Checked
+
+
+def test_the_controllers_lazy_observations_are_its_eager_ones(first_push):
+    """Every named value a condition or steering function read in the run is, to the bit,
+    what its whole group computed at the update's start gives, and a name absent from one
+    is absent from the other; most updates left some group uncomputed."""
+    from hom.sim.observations import base_name
+
+    _, made = first_push
+    read = {base_name(k) for o in made for k in o.read}
+    assert {"facing", "below", "to_push_y", "pinch_angle", "pusher_side"} <= read
+    for o in made:
+        for k, v in o.read.items():
+            assert v == o.eager.get(k), (k, v, o.eager.get(k))
+    skipped = sum(len(o.computed()) < 2 for o in made)
+    assert skipped > 0.5 * len(made), f"{skipped} of {len(made)} updates skipped a group"
+
+
+def test_pusher_turns_the_cylinder_away_from_the_palm(first_push):
+    """End to end (custom B): pick, ease the pinch, finger 3 touches below the pinch and its
+    push (eq. 3, s = 40 deg/s) turns the cylinder about the pinch axis, away from the palm,
+    while the pinch holds it."""
+    from hom.experiments import pin_pusher as pp
+
+    ex, _ = first_push
     log = ex.log
     phase = np.array([x.phase for x in log])
     push = phase == "push_1"

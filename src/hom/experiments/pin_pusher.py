@@ -149,8 +149,13 @@ def push_steer(sign: float) -> Callable:
     start), times ``sign`` (+1 push, -1 let it return)."""
 
     def steer(o: Observation, ph: Steered) -> Command:
-        side = ph.memo.setdefault("side", o.extra.get("pusher_side", 1.0))
-        return _cmd(PUSH, s=sign * side * ANGULAR_STEP)
+        # One command for the phase: the same object each update (the controller keeps
+        # what it derives from a command while the command stays the same).
+        cmd = ph.memo.get("command")
+        if cmd is None:
+            side = o.extra.get("pusher_side", 1.0)
+            cmd = ph.memo["command"] = _cmd(PUSH, s=sign * side * ANGULAR_STEP)
+        return cmd
 
     return steer
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -59,10 +60,12 @@ from hom.sim import controller_kernels as kernels
 from hom.sim.contact_message import ContactMessageReader, ContactOwners, message_model
 from hom.sim.finger_chains import FingerChains
 from hom.sim.lifetime import fresh_context, release, weak_callback
+from hom.sim.observations import LazyObservations
 from hom.sim.queries import WitnessPair
 from hom.sim.scene import SceneInfo, finger_geometries
 from hom.spatial import cross3, exp_twist, inv_T, log_so3, rpy_from_rotation
 from hom.subassembly import (
+    GUIDANCE_NAMES,
     equal_pinch_force,
     fingers_in,
     pinch_axis_W,
@@ -77,6 +80,16 @@ from hom.subassembly import (
 CONTROL_PERIOD = 0.002
 MARK_TIME = 0.05  # s, the time constant of a held finger's joints going back to its mark
 _KV = JacobianWrtVariable.kV  # (an enum look-up per call costs ~0.3 us)
+# The names (bases, without the finger number) of the groups of named observations
+# (:meth:`HomController._pinch_observations`, ``_guidance_observations``,
+# ``_azimuth_observations`` and ``_tool_axis_observations``).
+PINCH_OBSERVATIONS = frozenset({"pinch_angle", "pusher_side", "tilt_about_pinch",
+                                "pinch_incline", "pinch_axis_x", "pinch_axis_y",
+                                "pinch_axis_z"})
+GUIDANCE_OBSERVATIONS = frozenset(GUIDANCE_NAMES)
+AZIMUTH_OBSERVATIONS = frozenset({"azimuth"})
+TOOL_AXIS_OBSERVATIONS = frozenset({"circ_y", "circ_z", "axis_distance", "axis_offset_x",
+                                    "axis_offset_y", "axis_offset_z"})
 
 
 @dataclass(frozen=True)
@@ -618,45 +631,55 @@ class HomController(LeafSystem):
             self.pusher_finger = f.number
         return pusher_object_twist(self.pinch_frame, cmd.s)
 
-    def _pinch_observations(self, T_PB0, witness, X_WO, X_WP, plan: _Plan) -> dict:
-        """Events of a pin-pusher: the rotation about the pinch axis, where the pusher is.
+    def _pinch_observations(self, T_PB0, witness, X_WO) -> dict:
+        """Events of a pin-pusher while its pinch frame M exists (since the pusher started).
 
         ``pinch_angle`` (rad, about M's x since M was set), ``pusher_side`` (the pusher's
         side of the pinch axis, eq. 3's M), ``tilt_about_pinch``, ``pinch_incline`` (M's x
-        from the horizontal, rad) and ``pinch_axis_x/y/z`` (M's x, world) while M exists.
-        While a pinch holds and a free or pusher finger ``k`` is commanded,
-        :func:`hom.subassembly.pusher_guidance` about the pinch axis (M's, or before M the
-        line between the pinch fingers' closest points),
-        as ``{key}_{k}``: ``along`` (n . x_M), ``facing``, ``below``, ``side``,
-        ``to_push_y/z``, ``down_y/z``. Costs one 3x3 frame per such finger.
+        from the horizontal, rad) and ``pinch_axis_x/y/z`` (M's x, world).
         """
         out: dict = {}
+        if self.pinch_frame is None:
+            return out
+        R_PM = T_PB0[:3, :3] @ self.pinch_frame[:3, :3]
+        out["pinch_angle"] = float(log_so3(self.pinch_R_PM0.T @ R_PM)[0])
+        T_WM = X_WO @ self.pinch_frame
+        x, o = T_WM[:3, 0], T_WM[:3, 3]
+        k = self.pusher_finger
+        if k is not None:
+            wk = witness[k]
+            out["pusher_side"] = float(np.sign(cross3(x, wk.p_W0 - o) @ wk.n_W))
+        # The object's long axis from the vertical, signed about M's x (0: upright), and the
+        # pinch axis's own slope (0: level; only then can s alone set the object upright).
+        out["tilt_about_pinch"] = tilt_about(x, X_WO[:3, 2])
+        out["pinch_incline"] = float(np.arcsin(min(1.0, max(-1.0, float(x[2])))))
+        out["pinch_axis_x"], out["pinch_axis_y"], out["pinch_axis_z"] = x.tolist()
+        return out
+
+    def _guidance_observations(self, witness, X_WO, X_WP, plan: _Plan) -> dict:
+        """Where each guided finger is about the pinch axis, for a finger to become a pusher.
+
+        While a pinch holds and a free or pusher finger ``k`` is commanded,
+        :func:`hom.subassembly.pusher_guidance` about the pinch axis (M's, or before M the
+        line between the pinch fingers' closest points), as ``{key}_{k}``: ``along``
+        (n . x_M), ``facing``, ``below``, ``side``, ``to_push_y/z``, ``down_y/z``,
+        ``around_y/z``. Costs one 3x3 frame per such finger.
+        """
+        out: dict = {}
+        others = plan.guided
+        if not others:
+            return out
         if self.pinch_frame is not None:
-            R_PM = T_PB0[:3, :3] @ self.pinch_frame[:3, :3]
-            out["pinch_angle"] = float(log_so3(self.pinch_R_PM0.T @ R_PM)[0])
             T_WM = X_WO @ self.pinch_frame
             x, o = T_WM[:3, 0], T_WM[:3, 3]
-            k = self.pusher_finger
-            if k is not None:
-                wk = witness[k]
-                out["pusher_side"] = float(np.sign(cross3(x, wk.p_W0 - o) @ wk.n_W))
-            # The object's long axis from the vertical, signed about M's x (0: upright), and
-            # the pinch axis's own slope (0: level; only then can s alone set the object
-            # upright).
-            out["tilt_about_pinch"] = tilt_about(x, X_WO[:3, 2])
-            out["pinch_incline"] = float(np.arcsin(min(1.0, max(-1.0, float(x[2])))))
-            out["pinch_axis_x"], out["pinch_axis_y"], out["pinch_axis_z"] = x.tolist()
         else:
             pair = plan.pinch
-            if len(pair) < 2 or not plan.guided:  # (the axis serves the guided fingers alone)
+            if len(pair) < 2:
                 return out
             try:
                 x, o = pinch_axis_W(witness[pair[0]].p_W0, witness[pair[1]].p_W0)
             except ValueError:  # both fingers nearest one point (e.g. the object fell)
                 return out
-        others = plan.guided
-        if not others:
-            return out
         axis = X_WO[:3, 2] if (o - X_WO[:3, 3]) @ X_WO[:3, 2] >= 0.0 else -X_WO[:3, 2]
         try:
             d = push_direction(x, axis, X_WO[:3, 3] - X_WP[:3, 3])
@@ -670,23 +693,15 @@ class HomController(LeafSystem):
             out.update({f"{key}_{k}": val for key, val in g.items()})
         return out
 
-    def _tool_axis_observations(self, witness, X_WO, plan: _Plan) -> dict:
+    def _azimuth_observations(self, witness, X_WO, plan: _Plan) -> dict:
         """Where free and pinching fingers are around the object's long axis ``z_O`` (Results
-        D: the retract, the pinch made antipodal).
+        D: the turn's fingers kept near opposite, the retract).
 
         Per free or pinching finger ``k``: ``azimuth_k`` (rad), the angle about ``z_O`` of
         where it touches the object (its action point at the last update, eq. 5, while in
         contact; else its witness point), from the world x (or y) axis projected across
-        ``z_O``; and
-        ``circ_y_k``, ``circ_z_k``, the unit direction ``z_O x n`` (counter-clockwise about
-        ``z_O``) in the finger's GCF tangent axes: a ``v_slide`` along it moves the finger
-        around the tool. Per free finger also ``axis_offset_{x,y,z}_k``, the vector from the
-        finger's own witness point across to the long axis (m) in its GCF ``L1`` axes (a
-        relative contact velocity along it brings the finger over the axis, e.g. over a
-        cap's centre), and ``axis_distance_k``, its length.
+        ``z_O``.
         """
-        from hom.gcf import frame_from_normal
-
         out: dict = {}
         if not plan.free and not plan.pinch:
             return out
@@ -697,14 +712,35 @@ class HomController(LeafSystem):
         e2 = cross3(z, e1)
         touching = self.log[-1].action_point if self.log else {}  # the last update's
         for k in (*plan.free, *plan.pinch):
-            f = self.fingers[k - 1]
-            wk = witness[k]
             # In contact, the witness of a many-part object is the deepest point of one
             # convex part, not where the finger touches: orca_v2's pinch read 48 deg from
             # opposite by its witnesses and 32 deg by its action points.
             p = touching.get(k)
-            r = (wk.p_W0 if p is None else p) - o
+            r = (witness[k].p_W0 if p is None else p) - o
             out[f"azimuth_{k}"] = float(np.arctan2(r @ e2, r @ e1))
+        return out
+
+    def _tool_axis_observations(self, witness, X_WO, plan: _Plan) -> dict:
+        """Directions about the object's long axis ``z_O`` for free and pinching fingers
+        (Results D: the retract around the handle, a finger over the cap's centre).
+
+        Per free or pinching finger ``k``: ``circ_y_k``, ``circ_z_k``, the unit direction
+        ``z_O x n`` (counter-clockwise about ``z_O``) in the finger's GCF tangent axes: a
+        ``v_slide`` along it moves the finger around the tool. Per free finger also
+        ``axis_offset_{x,y,z}_k``, the vector from the finger's own witness point across to
+        the long axis (m) in its GCF ``L1`` axes (a relative contact velocity along it brings
+        the finger over the axis, e.g. over a cap's centre), and ``axis_distance_k``, its
+        length.
+        """
+        from hom.gcf import frame_from_normal
+
+        out: dict = {}
+        if not plan.free and not plan.pinch:
+            return out
+        z, o = X_WO[:3, 2], X_WO[:3, 3]
+        for k in (*plan.free, *plan.pinch):
+            f = self.fingers[k - 1]
+            wk = witness[k]
             R_WB1 = self._body_pose(f)[:3, :3]
             R = frame_from_normal(wk.n_W, R_WB1 @ f.axis_B)
             t = cross3(z, -wk.n_W)  # -n: the outward normal of the object at the witness
@@ -745,13 +781,22 @@ class HomController(LeafSystem):
         # Witness pairs are computed on demand: for commanded fingers, and for the fingers a
         # phase condition asks about.
         witness = _LazyWitness(self, query, X_WO)
-        plan = self._plan(self.commanded)  # the observations of the command in force
-        extra = self._pinch_observations(T_PB0, witness, X_WO, X_WP, plan)
-        if self.observe_tool_axis:
-            extra.update(self._tool_axis_observations(witness, X_WO, plan))
+        # The named observations of the command in force, each group computed when a
+        # condition first reads one of its names (hom.sim.observations).
+        plan = self._plan(self.commanded)
+        marks = {}
         for k, mark in self.marks.items():  # how far each marked finger is from its mark
-            extra[f"mark_error_{k}"] = float(np.max(np.abs(theta[self.fingers[k - 1].hand_pos]
+            marks[f"mark_error_{k}"] = float(np.max(np.abs(theta[self.fingers[k - 1].hand_pos]
                                                            - mark)))
+        groups = ((PINCH_OBSERVATIONS, partial(self._pinch_observations, T_PB0, witness, X_WO)),
+                  (GUIDANCE_OBSERVATIONS, partial(self._guidance_observations, witness, X_WO,
+                                                  X_WP, plan)))
+        if self.observe_tool_axis:
+            groups += ((AZIMUTH_OBSERVATIONS,
+                        partial(self._azimuth_observations, witness, X_WO, plan)),
+                       (TOOL_AXIS_OBSERVATIONS,
+                        partial(self._tool_axis_observations, witness, X_WO, plan)))
+        extra = LazyObservations(marks, groups)
         obs_fn = lambda tp: Observation(  # noqa: E731
             t=t, t_phase=tp, distances=witness.distances, in_contact=witness.contacts,
             object_height=float(X_WO[2, 3]), extra=extra, object_pose=X_WO, palm_pose=X_WP)
@@ -940,6 +985,7 @@ class HomController(LeafSystem):
         rec.solve_s = t_solve
         rec.witness_s = witness.seconds
         witness.end()  # an observation kept by a phase condition no longer holds the query
+        extra.end()
         rec.update_s = time.perf_counter() - t_wall
         self.log.append(rec)
         return EventStatus.Succeeded()
