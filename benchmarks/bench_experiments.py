@@ -7,8 +7,11 @@ Per run: real-time factor (sim time / wall time) of the whole run and of its con
 (updates where a commanded finger touches the object), the controller's share of wall time,
 the median and p99 time of one controller update (all fingers; all updates, and the updates
 in contact), of one planner solve per
-finger, of the GCF computation per finger, and the number of hydroelastic contact polygons
-between fingers and object. With ``--repeats N`` the median of N runs is reported.
+finger, of the GCF computation per finger (frames, contact patches, estimation: the
+signed-distance queries it runs are not counted, wherever they run), of the update's
+signed-distance queries (the witness pairs, all fingers), and the number of hydroelastic
+contact polygons between fingers and object. With ``--repeats N`` the median of N runs is
+reported.
 Not a test: it measures.
 """
 
@@ -52,7 +55,10 @@ def measure(experiment: str, hand: str) -> dict:
     log = captured["log"]
     upd = np.array([x.update_s for x in log])
     per_solve = np.array([x.solve_s / x.n_solves for x in log if x.n_solves])
-    per_gcf = np.array([x.gcf_s / x.n_solves for x in log if x.n_solves])
+    # (a witness pair is computed once an update, where it is first asked for: by a phase
+    # condition or in the GCF step, so its queries are counted apart)
+    per_gcf = np.array([(x.gcf_s - x.witness_gcf_s) / x.n_solves for x in log if x.n_solves])
+    witness = np.array([x.witness_s for x in log])
     contact = [i for i, x in enumerate(log) if any(x.contact.values())]
     rtf_contact = None
     if len(contact) > 10:
@@ -80,6 +86,7 @@ def measure(experiment: str, hand: str) -> dict:
         "update_contact_p99_us": q(upd_contact, 99),
         "solve_median_us": q(per_solve, 50), "solve_p99_us": q(per_solve, 99),
         "gcf_median_us": q(per_gcf, 50), "gcf_p99_us": q(per_gcf, 99),
+        "witness_median_us": q(witness, 50), "witness_p99_us": q(witness, 99),
         "contact_polygons_median": float(np.median(polys)) if polys.size else 0.0,
         "contact_polygons_max": int(polys.max()) if polys.size else 0,
     }
@@ -119,7 +126,9 @@ def main(argv=None) -> int:
                   f"{r['update_contact_median_us'] or 0:.0f}/"
                   f"{r['update_contact_p99_us'] or 0:.0f}us "
                   f"solve={r['solve_median_us'] or 0:.0f}us "
-                  f"gcf={r['gcf_median_us'] or 0:.0f}us polys={r['contact_polygons_median']:.0f}",
+                  f"gcf={r['gcf_median_us'] or 0:.0f}us "
+                  f"witness={r['witness_median_us'] or 0:.0f}us "
+                  f"polys={r['contact_polygons_median']:.0f}",
                   flush=True)
     emit({"benchmark": "experiments, headless", **machine(), "results": rows},
          str(a.json) if a.json else None)

@@ -215,6 +215,19 @@ def test_plan_follows_the_command_object(run):
     assert plan.guided == (3, 2) and plan.palm_moves
     other = Command(fingers={2: FingerCommand("free")})
     assert c._plan(other) is not plan and not c._plan(other).palm_moves
+    # A new command with the very same finger commands (a steering function's new twist):
+    # the plan's fingers are kept, the palm's flag and the command follow the new one.
+    plan = c._plan(cmd)
+    still = Command(fingers=dict(cmd.fingers), object_twist=np.ones(6), s=0.3)
+    kept = c._plan(still)
+    assert kept.cmd is still and not kept.palm_moves
+    assert kept.active == plan.active and kept.guided == plan.guided
+    assert kept.contact_owner is plan.contact_owner
+    # the same modes but other command objects, or another order: derived anew
+    fresh = {k: FingerCommand(fc.mode) for k, fc in cmd.fingers.items()}
+    assert c._plan(Command(fingers=fresh)).active[0][1] is fresh[1]
+    reordered = dict(sorted(cmd.fingers.items()))
+    assert c._plan(Command(fingers=reordered)).guided == (2, 3)
 
 
 def test_palm_pose_integrates_the_twist_and_holds_without_one(tmp_path):

@@ -37,7 +37,7 @@ actuation vector), ``palm_desired_state`` (out, for the palm base PD).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
@@ -552,10 +552,18 @@ class HomController(LeafSystem):
 
     def _plan(self, cmd: Command) -> _Plan:
         """The fingers to update in order (pinch/tripod, free, pusher), their weights, the
-        sub-assemblies: derived once per command object (commands are immutable)."""
+        sub-assemblies: derived once per command object (commands are immutable), and kept
+        for a new command whose finger commands are the same objects."""
         plan = self._plan_cache
-        if plan is not None and plan.cmd is cmd:
-            return plan
+        if plan is not None:
+            if plan.cmd is cmd:
+                return plan
+            if _same_fingers(plan.cmd.fingers, cmd.fingers):
+                # A steering function's new command with the same finger commands (a new
+                # object twist, s or palm twist): only the palm's flag follows the command.
+                plan = self._plan_cache = replace(plan, cmd=cmd,
+                                                  palm_moves=bool(np.any(cmd.palm_twist)))
+                return plan
         order = self._order
         fcs = [(f, cmd.finger(f.number)) for f in self.fingers]
         active = sorted(((f, fc) for f, fc in fcs if fc.mode != "hold"),
@@ -1008,6 +1016,12 @@ class HomController(LeafSystem):
         if c is None or c[0] is not self.T_palm_des:
             c = self._palm_q_cache = (self.T_palm_des, self._palm_coordinates(self.T_palm_des))
         return c[1]
+
+
+def _same_fingers(a: dict, b: dict) -> bool:
+    """The same finger numbers, in the same order, each with the very same command object."""
+    return len(a) == len(b) and all(ka == kb and fa is fb for (ka, fa), (kb, fb)
+                                    in zip(a.items(), b.items(), strict=True))
 
 
 class _LazyWitness:
