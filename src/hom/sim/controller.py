@@ -19,7 +19,9 @@ look-ups), and for an object of many convex parts only the pairs that bounding s
 rule out are queried; the per-finger GCF, eq. 1 and eq. 2 are one compiled call and the end
 of the update (θ_ref, τ into the discrete state) another (:mod:`hom.sim.controller_kernels`);
 ``C(q, v) - τ_g(q)`` is one inverse-dynamics call; what follows from the command alone (the
-fingers' order, sub-assemblies, planner weights) is kept while the command stays the same.
+fingers' order, sub-assemblies, planner weights) is kept while the command, or its finger
+commands, stay the same objects; the named observations the phase conditions read are each
+computed when first read, and not at all when none is (:mod:`hom.sim.observations`).
 In contact, the fingers' centres of pressure come from the plant's contact surfaces
 serialized in one call and read by a compiled kernel (:mod:`hom.sim.contact_message`; through
 the binding it was three calls a contact polygon, pydrake 1.51 having no bulk accessor), a
