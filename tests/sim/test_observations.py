@@ -99,3 +99,20 @@ def test_the_controller_declares_every_name_its_groups_make():
                  "axis_distance"):
         assert any(name in grp for grp in groups), name
 
+
+
+def test_an_ended_mapping_lets_go_of_its_groups():
+    """After the update a group not computed holds nothing of it: its function is gone."""
+    import gc
+
+    def compute():
+        return {"a": 1.0}
+
+    obs = LazyObservations({}, ((frozenset({"a"}), compute),))
+
+    def holds() -> bool:
+        return any(r is compute for g in gc.get_referents(obs) for r in gc.get_referents(g))
+
+    assert holds()
+    obs.end()
+    assert not holds() and obs.computed() == ()

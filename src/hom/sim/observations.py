@@ -18,6 +18,8 @@ from collections.abc import Callable, Iterator, Mapping
 
 from hom.errors import HomError
 
+_ENDED = object()  # in the place of a group not computed when its update ended
+
 
 def base_name(key: str) -> str:
     """``key`` without a trailing ``_<finger number>``: ``facing_3`` -> ``facing``."""
@@ -39,7 +41,7 @@ class LazyObservations(Mapping):
 
     def __init__(self, eager: dict, groups: tuple[tuple[frozenset, Callable[[], dict]], ...]):
         self._values = dict(eager)
-        self._groups: list[Callable[[], dict] | None] = [c for _, c in groups]
+        self._groups: list = [c for _, c in groups]  # a function, None (computed) or _ENDED
         self._owner: dict[str, int] = {}
         for i, (bases, _) in enumerate(groups):
             for b in bases:
@@ -52,7 +54,7 @@ class LazyObservations(Mapping):
         compute = self._groups[i]
         if compute is None:
             return
-        if not self._open:
+        if compute is _ENDED:
             raise HomError("an observation was read after its update ended: an Observation's "
                            "named values are read while the phase condition runs, not after")
         self._groups[i] = None
@@ -77,8 +79,10 @@ class LazyObservations(Mapping):
         return tuple(i for i, c in enumerate(self._groups) if c is None)
 
     def end(self) -> None:
-        """The update is over: the groups not computed can no longer be."""
+        """The update is over: the groups not computed can no longer be (their functions,
+        and what they hold of the update, are let go)."""
         self._open = False
+        self._groups = [None if c is None else _ENDED for c in self._groups]
 
     def _all(self) -> dict:
         for i in range(len(self._groups)):
