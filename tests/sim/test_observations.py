@@ -100,7 +100,6 @@ def test_the_controller_declares_every_name_its_groups_make():
         assert any(name in grp for grp in groups), name
 
 
-
 def test_an_ended_mapping_lets_go_of_its_groups():
     """After the update a group not computed holds nothing of it: its function is gone."""
     import gc
