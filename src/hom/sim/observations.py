@@ -37,7 +37,7 @@ class LazyObservations(Mapping):
     error (its inputs are gone), as for the update's witness pairs.
     """
 
-    __slots__ = ("_values", "_groups", "_owner", "_open")
+    __slots__ = ("_values", "_groups", "_owner")
 
     def __init__(self, eager: dict, groups: tuple[tuple[frozenset, Callable[[], dict]], ...]):
         self._values = dict(eager)
@@ -48,7 +48,6 @@ class LazyObservations(Mapping):
                 if b in self._owner:
                     raise ValueError(f"observation name {b!r} is declared by two groups")
                 self._owner[b] = i
-        self._open = True
 
     def _compute(self, i: int) -> None:
         compute = self._groups[i]
@@ -81,12 +80,12 @@ class LazyObservations(Mapping):
     def end(self) -> None:
         """The update is over: the groups not computed can no longer be (their functions,
         and what they hold of the update, are let go)."""
-        self._open = False
         self._groups = [None if c is None else _ENDED for c in self._groups]
 
     def _all(self) -> dict:
-        for i in range(len(self._groups)):
-            if self._open:
+        """Every value there is: each group not computed is, unless its update has ended."""
+        for i, c in enumerate(self._groups):
+            if c is not _ENDED:
                 self._compute(i)
         return self._values
 
