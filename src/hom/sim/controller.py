@@ -641,6 +641,11 @@ class HomController(LeafSystem):
             self.pusher_finger = f.number
         return pusher_object_twist(self.pinch_frame, cmd.s)
 
+    def _pinch_axis_M(self, X_WO: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pinch frame M's x axis and origin in the world (M set, fixed to the object)."""
+        T_WM = X_WO @ self.pinch_frame
+        return T_WM[:3, 0], T_WM[:3, 3]
+
     def _pinch_observations(self, T_PB0, witness, X_WO) -> dict:
         """Events of a pin-pusher while its pinch frame M exists (since the pusher started).
 
@@ -653,8 +658,7 @@ class HomController(LeafSystem):
             return out
         R_PM = T_PB0[:3, :3] @ self.pinch_frame[:3, :3]
         out["pinch_angle"] = float(log_so3(self.pinch_R_PM0.T @ R_PM)[0])
-        T_WM = X_WO @ self.pinch_frame
-        x, o = T_WM[:3, 0], T_WM[:3, 3]
+        x, o = self._pinch_axis_M(X_WO)
         k = self.pusher_finger
         if k is not None:
             wk = witness[k]
@@ -680,8 +684,7 @@ class HomController(LeafSystem):
         if not others:
             return out
         if self.pinch_frame is not None:
-            T_WM = X_WO @ self.pinch_frame
-            x, o = T_WM[:3, 0], T_WM[:3, 3]
+            x, o = self._pinch_axis_M(X_WO)
         else:
             pair = plan.pinch
             if len(pair) < 2:
