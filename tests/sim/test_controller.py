@@ -15,6 +15,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from hom.commands import Command, FingerCommand, Phase, Timeline
 from hom.experiments import free_motion
 from hom.gcf import SEP, gcf_from_witness
+from hom.geometry.convex_distance import KIND_CYLINDER
 from hom.hands.search import load_hand
 from hom.sim import controller_kernels
 from hom.sim.controller import CONTROL_PERIOD
@@ -43,23 +44,46 @@ def _frozen(r):
     return c, cctx, cctx.get_discrete_state().Clone(), x
 
 
-def test_witness_pairs_and_clearance_match_the_queries(run):
+def _capsule_cylinder_distance(X_WC, capsule, X_WY, R, h) -> float:
+    """The exact distance of a capsule (pose X_WC, segment along z) from a solid cylinder
+    (pose X_WY, radius R, half-length h): the cylinder's point distance, least along the
+    capsule's segment (20001 samples: ~1e-10 m), less the capsule's radius."""
+    V, r = capsule[1], capsule[2][2]
+    t = np.linspace(0.0, 1.0, 20001)[:, None]
+    P = (V[0] + t * (V[1] - V[0])) @ X_WC[:3, :3].T + X_WC[:3, 3]  # world
+    Q = (P - X_WY[:3, 3]) @ X_WY[:3, :3]  # in the cylinder's frame
+    dr, dz = np.hypot(Q[:, 0], Q[:, 1]) - R, np.abs(Q[:, 2]) - h
+    d = np.where((dr <= 0) & (dz <= 0), np.maximum(dr, dz),
+                 np.hypot(np.maximum(dr, 0), np.maximum(dz, 0)))
+    return float(d.min() - r)
+
+
+def test_witness_pairs_and_clearance(run):
+    """The witness pairs (compiled GJK / EPA) against the exact capsule-cylinder distance and
+    Drake's query (whose capsule distances are off by up to ~50 um), and the clearance."""
     c, cctx, _, _ = _frozen(run)
     query = c.query_port.Eval(cctx)
     X_WO = c.plant.EvalBodyPoseInWorld(c.ctx, c.obj_body).GetAsMatrix4()
+    (o, X_OG), = c._obj_geoms
+    (kind, _, (R, h, _), curved), = c._obj_shapes
+    assert kind == KIND_CYLINDER and curved
     for f in c.fingers:
         d: dict = {}
         w = c._witness(query, f.number, X_WO, d)
-        ref = witness_pair(query, f.geom_ids, c.obj_id)
-        assert w.distance == ref.distance
-        np.testing.assert_allclose(w.p_W1, ref.p_W1, atol=1e-12)
-        np.testing.assert_allclose(w.p_W0, ref.p_W0, atol=1e-12)
-        np.testing.assert_allclose(w.n_W, ref.n_W, atol=1e-12)
+        (capsule,) = f.shapes  # custom_a: one capsule a fingertip, the cylinder whole
+        exact = _capsule_cylinder_distance(c._body_pose(f) @ f.geom_poses[0], capsule,
+                                           X_WO @ X_OG, R, h)
+        assert w.distance == pytest.approx(exact, abs=1e-9)
+        np.testing.assert_allclose(w.p_W1 - w.p_W0, -w.distance * w.n_W, atol=1e-12)
+        assert np.linalg.norm(w.n_W) == pytest.approx(1.0, abs=1e-12)
+        ref = witness_pair(query, f.geom_ids, c.obj_id)  # Drake's
+        assert w.distance == pytest.approx(ref.distance, abs=1e-4)
+        assert float(w.n_W @ ref.n_W) > np.cos(0.05)
         clear = min_distance(query, f.all_ids, c.obj_id)
-        assert c._clearance(query, f.number, d) == clear  # reusing the witness distances
-        assert c._clearance(query, f.number, {}) == clear
-    # custom_a's fingertips and the cylinder: one pair each, the single-pair path
-    assert all(f.single_pair is not None for f in c.fingers)
+        assert c._clearance(query, f.number, {}) == clear  # Drake's, every link
+        # reusing the witness distances: the fingertip's is the kernel's
+        assert c._clearance(query, f.number, d) == pytest.approx(clear, abs=1e-4)
+        assert d[f.geom_ids[0]] == w.distance
 
 
 def test_point_jacobian_from_the_chain_is_drakes(run):
@@ -143,9 +167,9 @@ def test_update_matches_the_formulas_it_replaced(run, monkeypatch, bias_and_grav
     fc = c.commanded.finger(2)
     # The GCF from the witness pair and eq. 1 through the 6x6 adjoints, palm frame included.
     query = c.query_port.Eval(cctx)
-    w = witness_pair(query, f.geom_ids, c.obj_id)
     pose = lambda body: plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()  # noqa: E731
     X_WP, X_WO, X_WB1 = pose(c.scene.palm_body), pose(c.obj_body), pose(f.body)
+    w = c._witness(query, f.number, X_WO, {})  # checked in test_witness_pairs_and_clearance
     gcf = gcf_from_witness(w.p_W1, w.p_W0, w.n_W, X_WB1[:3, :3] @ f.axis_B, X_WB1, X_WO,
                            w.distance)
     T_PW = inv_T(X_WP)
@@ -286,22 +310,35 @@ def test_pruned_closest_pair_is_the_brute_force_one(seed):
     centers.update({o: (X_WO @ [*s0[j, :3], 1])[:3] for j, o in enumerate(o_ids)})
     radii = {**dict(zip(g_ids, s1[:, 3], strict=True)), **dict(zip(o_ids, s0[:, 3],
                                                                     strict=True))}
-    query = _SphereQuery(centers, radii)
-    f = SimpleNamespace(geom_ids=g_ids, geom_poses=[np.eye(4)] * n1, spheres=s1)
+    query = _SphereQuery(centers, radii)  # the brute force's distances
+    sphere = lambda row: (0, np.ascontiguousarray(row[None, :3]),  # noqa: E731
+                          np.array([0.0, 0.0, row[3]]), True)
+    f = SimpleNamespace(geom_ids=g_ids, geom_poses=[np.eye(4)] * n1, spheres=s1,
+                        shapes=[sphere(r) for r in s1])
+    calls = []
+
+    def pair_distance(q, f, a, j, X_WO, out):
+        calls.append((a, j))
+        return HomController._pair_distance(fake, q, f, a, j, X_WO, out)
+
     fake = SimpleNamespace(_obj_geoms=[(o, np.eye(4)) for o in o_ids], _obj_spheres=s0,
-                           _body_pose=lambda _: X_WB1)
+                           _obj_shapes=[sphere(r) for r in s0], _body_pose=lambda _: X_WB1,
+                           _pair_distance=pair_distance)
     distances: dict = {}
-    best, d_best, (g, _, _) = HomController._closest_pruned(fake, query, f, X_WO, distances)
+    d_best, out = HomController._closest_pruned(fake, query, f, X_WO, distances)
     full = [[query.ComputeSignedDistancePairClosestPoints(a, b).distance for b in o_ids]
             for a in g_ids]
     flat = np.array(full).ravel()
     i = int(np.argmin(flat))  # the first minimum
-    assert d_best == flat[i] and g == g_ids[i // n0]
-    assert query.calls - n1 * n0 < n1 * n0  # pruned some
-    assert min(distances.values()) == flat[i]
+    assert d_best == pytest.approx(flat[i], abs=1e-15) and out[0] == d_best
+    assert len(calls) < n1 * n0  # pruned some
+    ref = np.empty(10)  # the winner's witness is that pair's
+    HomController._pair_distance(fake, query, f, i // n0, i % n0, X_WO, ref)
+    np.testing.assert_array_equal(out, ref)
+    assert min(distances.values()) == pytest.approx(flat[i], abs=1e-15)
     for a, gid in enumerate(g_ids):  # each queried geometry: an upper bound of its minimum
         if gid in distances:
-            assert distances[gid] >= min(full[a])
+            assert distances[gid] >= min(full[a]) - 1e-15
 
 
 def test_a_settling_finger_takes_its_measured_joints_as_its_reference(tmp_path, monkeypatch):
@@ -467,3 +504,46 @@ def test_an_updates_witness_pairs_make_no_reference_cycle():
     views = (lazy.distances, lazy.contacts)
     assert all(v.lazy is lazy for v in views)
     assert not any(lazy is r2 for r in gc.get_referents(lazy) for r2 in gc.get_referents(r))
+
+
+def test_pair_distance_takes_drakes_query_where_the_kernel_is_not_better():
+    """Two polytopes: Drake's query (exact there; the experiments were tuned with its choice of
+    witness points); a curved shape: the compiled kernel; a case the kernel cannot settle
+    (overlapping capsule cores): Drake's query, counted."""
+    from types import SimpleNamespace
+
+    from hom.sim.controller import HomController
+
+    class Query:
+        calls = 0
+
+        def ComputeSignedDistancePairClosestPoints(self, g, o):  # noqa: N802 (Drake's name)
+            Query.calls += 1
+            return SimpleNamespace(distance=0.25, p_ACa=np.array([0.0, 0.0, 0.1]),
+                                   p_BCb=np.zeros(3), nhat_BA_W=np.array([0.0, 0.0, 1.0]),
+                                   id_A=g)
+
+    box = (0, np.array([[x, y, z] for x in (-.01, .01) for y in (-.01, .01) for z in (-.01, .01)]),
+           np.zeros(3), False)
+    capsule = (0, np.array([[0, 0, -0.01], [0, 0, 0.01]]), np.array([0, 0, 0.005]), True)
+    X_WO = np.eye(4)
+    X_WO[:3, 3] = [0.0, 0.0, -0.05]
+    X_rot = np.eye(4)
+    X_rot[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
+    for shape_f, shape_o, X_obj, drake in ((box, box, X_WO, True), (capsule, box, X_WO, False),
+                                           (capsule, capsule, X_rot, True)):
+        f = SimpleNamespace(geom_ids=["g"], geom_poses=[np.eye(4)], shapes=[shape_f])
+        fake = SimpleNamespace(_obj_geoms=[("o", np.eye(4))], _obj_shapes=[shape_o],
+                               _body_pose=lambda _: np.eye(4), witness_fallbacks=0)
+        Query.calls = 0
+        out = np.empty(10)
+        d = HomController._pair_distance(fake, Query(), f, 0, 0, X_obj, out)
+        assert Query.calls == int(drake)
+        if drake:  # placed from the query's result: finger point, object point, nhat_BA
+            assert d == 0.25
+            np.testing.assert_allclose(out[1:4], [0, 0, 0.1])
+            np.testing.assert_allclose(out[4:7], X_obj[:3, 3])
+            np.testing.assert_allclose(out[7:10], [0, 0, 1.0])
+        else:  # the kernel: a capsule 5 mm above a box of 10 mm half-size, 50 mm below
+            assert d == pytest.approx(0.05 - 0.01 - 0.01 - 0.005, abs=1e-12)
+        assert fake.witness_fallbacks == int(shape_f[3] and drake)

@@ -147,6 +147,8 @@ def profile_summary(log, wall_s: float) -> dict:
         "planner_s": round(solve, 3),
         "controller_other_s": round(max(upd - gcf - solve - (witness - witness_gcf), 0.0), 3),
         "updates": len(log),
+        # witness pairs the compiled kernel left to Drake's query (hom.geometry.convex_distance)
+        "witness_fallbacks": int(log[-1].witness_fallbacks) if log else 0,
     }
 
 
@@ -162,7 +164,8 @@ def format_profile(p: dict) -> str:
     lines = [f"  {name:<40} {sec:8.2f} s  {100 * sec / wall:5.1f} %" for name, sec in rows]
     head = (f"profile ({p['updates']} controller updates, {wall:.2f} s wall, "
             f"allocator {loaded_allocator()}):")
-    return "\n".join([head, *lines])
+    tail = f"  witness pairs left to Drake's query: {p.get('witness_fallbacks', 0)}"
+    return "\n".join([head, *lines, tail])
 
 
 def timed_out_phases(tl) -> list[str]:

@@ -14,12 +14,14 @@ The update is built for speed (benchmarks/bench_controller.py; without contact ~
 former numpy loop, e.g. wuji in experiment 1 ~0.4 ms median on the shared 2-core machine):
 each pose is evaluated once per update and the finger bodies' poses and Jacobians come from
 their joint chains in one compiled call (:mod:`hom.sim.finger_chains`, checked against
-Drake); witness points are placed in the world from the bodies' poses (no SceneGraph pose
-look-ups), and for an object of many convex parts only the pairs that bounding spheres do not
-rule out are queried; the per-finger GCF, eq. 1 and eq. 2 are one compiled call and the end
-of the update (θ_ref, τ into the discrete state) another (:mod:`hom.sim.controller_kernels`);
-``C(q, v) - τ_g(q)`` is one inverse-dynamics call; what follows from the command alone (the
-fingers' order, sub-assemblies, planner weights) is kept while the command, or its finger
+Drake); a witness pair with a curved shape (capsule, sphere, cylinder) is a compiled GJK /
+EPA on the shapes' exact support functions (:mod:`hom.geometry.convex_distance`), the others
+Drake's query, placed in the world from the bodies' poses, and for an object of many convex
+parts only the pairs that bounding spheres do not rule out are computed; the per-finger
+GCF, eq. 1 and eq. 2 are one compiled call and the end of the update (θ_ref, τ into the
+discrete state) another (:mod:`hom.sim.controller_kernels`); ``C(q, v) - τ_g(q)`` is one
+inverse-dynamics call; what follows from the command alone (the fingers' order,
+sub-assemblies, planner weights) is kept while the command, or its finger
 commands, stay the same objects; the named observations the phase conditions read are each
 computed when first read, and not at all when none is (:mod:`hom.sim.observations`).
 In contact, the fingers' centres of pressure come from the plant's contact surfaces
@@ -27,8 +29,8 @@ serialized in one call and read by a compiled kernel (:mod:`hom.sim.contact_mess
 the binding it was three calls a contact polygon, pydrake 1.51 having no bulk accessor), a
 finger's GCF origins, normal and filter period are one compiled call
 (:meth:`hom.sim.surfaces.ContactEstimator.contact_step`), and so are the impedance's
-``J_C1ᵀ n`` and its torques. What remains is mostly Drake: signed-distance queries, building
-the contact message, the mass matrix and inverse dynamics.
+``J_C1ᵀ n`` and its torques. What remains is mostly Drake: building the contact message, the mass
+matrix and inverse dynamics.
 
 Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``contact_message``
 (in, the plant's hydroelastic contact surfaces as Drake's ``lcmt_contact_results_for_viz``:
@@ -57,6 +59,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from hom.commands import Command, Observation, Timeline
 from hom.errors import HomError
 from hom.gcf import SEP, gcf_from_witness
+from hom.geometry.convex_distance import KIND_CYLINDER, STATUS_OK, shape_from_drake, signed_distance
 from hom.planner import STATUS_OPTIMAL, FingerPlanner, PlannerWeights
 from hom.sim import controller_kernels as kernels
 from hom.sim.contact_message import ContactMessageReader, ContactOwners, message_model
@@ -129,7 +132,7 @@ class _Finger:
     healthy: np.ndarray
     geom_poses: list = field(default_factory=list)  # X_B1G (4x4) of each of geom_ids
     spheres: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # bounding, in B1
-    single_pair: tuple | None = None  # (g, X_B1G, o, X_B0O): one geometry, one object part
+    shapes: list = field(default_factory=list)  # (kind, V, params) of each or None
     A: np.ndarray = field(default_factory=lambda: np.zeros((6, 0)))  # eq. 2's A, reused
     b: np.ndarray = field(default_factory=lambda: np.zeros(6))  # eq. 2's b, reused
 
@@ -177,6 +180,7 @@ class StepLog:
     patch_s: float = 0.0  # of gcf_s: the contact surfaces' patches (centres of pressure)
     witness_s: float = 0.0  # signed-distance queries (witness pairs), wherever they ran
     witness_gcf_s: float = 0.0  # of witness_s: those that ran inside gcf_s
+    witness_fallbacks: int = 0  # curved pairs left to Drake's query so far (cumulative)
     update_s: float = 0.0  # the whole controller update
     wall: float = 0.0  # perf_counter at the start of the update
     n_solves: int = 0
@@ -221,6 +225,17 @@ def _bounding_sphere(shape, X_BG: np.ndarray) -> np.ndarray:
         r = max(shape.a(), shape.b(), shape.c())
     r = r * (1.0 + 1e-6) + 1e-6  # rounding of the hull and the transform
     return np.array([*(X_BG[:3, :3] @ c + X_BG[:3, 3]), r])
+
+
+def _shape_args(shape) -> tuple | None:
+    """A collision shape's arguments to :func:`hom.geometry.convex_distance.signed_distance`
+    (kind, core vertices, [R, h, r]) and whether it is curved (a cylinder, or a core swept
+    by a ball: a sphere, a capsule), or None for a shape the kernel does not model."""
+    c = shape_from_drake(shape)
+    if c is None:
+        return None
+    curved = c.kind == KIND_CYLINDER or c.r > 0.0
+    return (c.kind, np.ascontiguousarray(c.V, dtype=float), c.params, curved)
 
 
 class HomController(LeafSystem):
@@ -343,9 +358,11 @@ class HomController(LeafSystem):
         self._obj_spheres = np.array([_bounding_sphere(inspector.GetShape(o), X)
                                       for o, X in self._obj_geoms]).reshape(-1, 4)
         self._prune = len(self._obj_geoms) > 1
+        # The shapes the compiled signed distance models (None: Drake's query).
         for f in self.fingers:
-            if len(f.geom_ids) == 1 and len(self._obj_geoms) == 1:
-                f.single_pair = (f.geom_ids[0], f.geom_poses[0], *self._obj_geoms[0])
+            f.shapes = [_shape_args(inspector.GetShape(g)) for g in f.geom_ids]
+        self._obj_shapes = [_shape_args(inspector.GetShape(o)) for o, _ in self._obj_geoms]
+        self.witness_fallbacks = 0  # curved pairs the kernel left to Drake's query so far
         self._palm_body = scene.palm_body
         # The finger bodies' poses and Jacobians from their joint chains (checked against
         # Drake here; a finger whose chain is not revolute joints keeps Drake's calls).
@@ -451,42 +468,63 @@ class HomController(LeafSystem):
     def _witness(self, query, k: int, X_WO: np.ndarray, distances: dict) -> WitnessPair:
         """Finger ``k``'s witness pair (:func:`hom.sim.queries.witness_pair`, Methods B).
 
-        The closest of the finger's geometries and the object's parts; its points are placed
-        in the world from the bodies' poses. Each geometry's smallest distance goes into
-        ``distances`` (for the clearance of a watched finger).
+        The closest of the finger's geometries and the object's parts; each pair by
+        :meth:`_pair_distance`. Each geometry's smallest distance goes into ``distances``
+        (for the clearance of a watched finger).
         """
         f = self.fingers[k - 1]
         if self._prune:
-            best, d_best, pair = self._closest_pruned(query, f, X_WO, distances)
-        elif f.single_pair is not None:  # one geometry and one object part: the loop below
-            g, X_BG, o, X_OG = f.single_pair
-            best = query.ComputeSignedDistancePairClosestPoints(g, o)
-            d_best = best.distance
-            distances[g] = d_best
-            pair = (g, X_BG, X_OG)
+            d_best, best = self._closest_pruned(query, f, X_WO, distances)
         else:
             best = None
             d_best = 0.0
-            for g, X_BG in zip(f.geom_ids, f.geom_poses, strict=True):
+            for a, g in enumerate(f.geom_ids):
                 d_g = np.inf
-                for o, X_OG in self._obj_geoms:
-                    r = query.ComputeSignedDistancePairClosestPoints(g, o)
-                    d = r.distance
+                for j in range(len(self._obj_geoms)):
+                    out = np.empty(10)
+                    d = self._pair_distance(query, f, a, j, X_WO, out)
                     if d < d_g:
                         d_g = d
                     if best is None or d < d_best:
-                        best, d_best, pair = r, d, (g, X_BG, X_OG)
+                        best, d_best = out, d
                 distances[g] = d_g
-        g, X_BG, X_OG = pair
-        out = np.empty((3, 3))  # rows p_W1, p_W0, n_W
-        p1, p0, n = out
-        kernels.witness_points(self._body_pose(f), X_BG, X_WO, X_OG, best.p_ACa, best.p_BCb,
-                               best.nhat_BA_W, best.id_A == g, p1, p0, n)
-        return WitnessPair(float(d_best), p1, p0, n)
+        return WitnessPair(float(d_best), best[1:4], best[4:7], -best[7:10])
+
+    def _pair_distance(self, query, f: _Finger, a: int, j: int, X_WO: np.ndarray,
+                       out: np.ndarray) -> float:
+        """Signed distance of finger ``f``'s geometry ``a`` and the object's part ``j``, with
+        ``out = [d, p_finger, p_object, nhat]`` in the world (``nhat`` from the object
+        toward the finger).
+
+        Compiled (:func:`hom.geometry.convex_distance.signed_distance`) when one of the two
+        is curved: there Drake 1.51's query errs by up to tens of um, the kernel is exact
+        (``benchmarks/bench_distance.py``). Two polytopes (a vendor link's hull and a
+        screwdriver part) keep Drake's query: it is exact there, and where the closest
+        points are not unique (faces in contact) the experiments were tuned with its choice.
+        Drake's query also for a shape the kernel does not model or a case it cannot settle.
+        """
+        X_WB = self._body_pose(f)
+        X_BG = f.geom_poses[a]
+        o, X_OG = self._obj_geoms[j]
+        sa, sb = f.shapes[a], self._obj_shapes[j]
+        if sa is not None and sb is not None and (sa[3] or sb[3]) and signed_distance(
+                sa[0], sa[1], sa[2], X_WB, X_BG, sb[0], sb[1], sb[2], X_WO, X_OG,
+                out) == STATUS_OK:
+            return out[0]
+        g = f.geom_ids[a]
+        if sa is not None and sb is not None and (sa[3] or sb[3]):
+            self.witness_fallbacks += 1
+        r = query.ComputeSignedDistancePairClosestPoints(g, o)
+        kernels.witness_points(X_WB, X_BG, X_WO, X_OG, r.p_ACa, r.p_BCb, r.nhat_BA_W,
+                               r.id_A == g, out[1:4], out[4:7], out[7:10])
+        out[7:10] *= -1.0  # witness_points gives the finger-to-object normal
+        out[0] = r.distance
+        return out[0]
 
     def _closest_pruned(self, query, f: _Finger, X_WO: np.ndarray, distances: dict):
         """The closest pair of finger ``f``'s geometries and the object's parts, skipping the
-        pairs whose bounding spheres are farther apart than the best distance found.
+        pairs whose bounding spheres are farther apart than the best distance found:
+        ``(d, out)`` as :meth:`_pair_distance`'s.
 
         Pairs are queried in the order of their lower bounds (:func:`pair_bounds`); once a
         bound exceeds ``max(0, best + margin)`` no later pair can be closer. Among equal
@@ -503,15 +541,14 @@ class HomController(LeafSystem):
             if best is not None and lb[i] > max(0.0, d_best + _PRUNE_MARGIN):
                 break
             a, j = divmod(i, n0)
-            g, o = f.geom_ids[a], self._obj_geoms[j][0]
-            r = query.ComputeSignedDistancePairClosestPoints(g, o)
-            d = r.distance
+            g = f.geom_ids[a]
+            out = np.empty(10)
+            d = self._pair_distance(query, f, a, j, X_WO, out)
             if d < distances.get(g, np.inf):
                 distances[g] = d
             if best is None or d < d_best or (d == d_best and i < i_best):
-                best, d_best, i_best = r, d, i
-        a, j = divmod(i_best, n0)
-        return best, d_best, (f.geom_ids[a], f.geom_poses[a], self._obj_geoms[j][1])
+                best, d_best, i_best = out, d, i
+        return d_best, best
 
     def _clearance(self, query, k: int, distances: dict) -> float:
         """The smallest signed distance of any link finger ``k`` moves to the object (any part);
@@ -997,6 +1034,7 @@ class HomController(LeafSystem):
         rec.theta_ref, rec.u_ref = theta_ref, u_ref
         rec.solve_s = t_solve
         rec.witness_s = witness.seconds
+        rec.witness_fallbacks = self.witness_fallbacks
         witness.end()  # an observation kept by a phase condition no longer holds the query
         extra.end()
         rec.update_s = time.perf_counter() - t_wall
