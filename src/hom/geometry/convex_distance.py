@@ -2,8 +2,10 @@
 
 The controller's witness pairs (Methods B: "the points on each body's surface closest to
 the other body") were Drake's ``ComputeSignedDistancePairClosestPoints``, one binding call
-a pair, 15-40 us each in penetration (FCL's EPA). This module computes the same quantity for
-the shapes a hand and its objects are made of, in one compiled call a pair:
+a pair, 15-40 us each in penetration, and for a curved shape (a capsule, a cylinder) off the
+exact distance by up to tens of um (``benchmarks/bench_distance.py``). This module computes
+the same quantity for the shapes a hand and its objects are made of, exactly (to ~1e-9 m),
+in one compiled call a pair:
 
 * a shape is a *core* swept by a ball of radius ``r``: a polytope's vertices (a point for
   a sphere, a segment for a capsule, the eight corners of a box, a convex mesh's hull) or a
@@ -20,6 +22,9 @@ Conventions are Drake's ``SignedDistancePair``: ``p_A - p_B = d * nhat_BA`` with
 signed distance (negative in penetration) and ``nhat_BA`` the direction in which moving A
 increases the distance. A case the kernel cannot settle (two flat cores overlapping, a
 degenerate polytope, no convergence) returns ``STATUS_FAILED`` and the caller asks Drake.
+
+:func:`signed_distance` has a signature, so importing this module loads (or, once per
+machine and version of this file, compiles) it, and a call never compiles.
 """
 
 from __future__ import annotations
