@@ -21,16 +21,16 @@ parts only the pairs that bounding spheres do not rule out are computed; the per
 GCF, eq. 1 and eq. 2 are one compiled call and the end of the update (θ_ref, τ into the
 discrete state) another (:mod:`hom.sim.controller_kernels`); ``C(q, v) - τ_g(q)`` is one
 inverse-dynamics call; what follows from the command alone (the fingers' order,
-sub-assemblies, planner weights) is kept while the command, or its finger
-commands, stay the same objects; the named observations the phase conditions read are each
+sub-assemblies, planner weights) is kept while the command, or its finger commands, stay
+the same objects; the named observations the phase conditions read are each
 computed when first read, and not at all when none is (:mod:`hom.sim.observations`).
 In contact, the fingers' centres of pressure come from the plant's contact surfaces
 serialized in one call and read by a compiled kernel (:mod:`hom.sim.contact_message`; through
 the binding it was three calls a contact polygon, pydrake 1.51 having no bulk accessor), a
 finger's GCF origins, normal and filter period are one compiled call
 (:meth:`hom.sim.surfaces.ContactEstimator.contact_step`), and so are the impedance's
-``J_C1ᵀ n`` and its torques. What remains is mostly Drake: building the contact message, the mass
-matrix and inverse dynamics.
+``J_C1ᵀ n`` and its torques. What remains is mostly Drake: building the contact message,
+the signed distance of two polytopes, the mass matrix and inverse dynamics.
 
 Ports: ``plant_state`` (in), ``query`` (in, SceneGraph QueryObject), ``contact_message``
 (in, the plant's hydroelastic contact surfaces as Drake's ``lcmt_contact_results_for_viz``:
@@ -132,7 +132,7 @@ class _Finger:
     healthy: np.ndarray
     geom_poses: list = field(default_factory=list)  # X_B1G (4x4) of each of geom_ids
     spheres: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # bounding, in B1
-    shapes: list = field(default_factory=list)  # (kind, V, params) of each or None
+    shapes: list = field(default_factory=list)  # (kind, V, params, curved) a geometry, or None
     A: np.ndarray = field(default_factory=lambda: np.zeros((6, 0)))  # eq. 2's A, reused
     b: np.ndarray = field(default_factory=lambda: np.zeros(6))  # eq. 2's b, reused
 
@@ -507,13 +507,12 @@ class HomController(LeafSystem):
         X_BG = f.geom_poses[a]
         o, X_OG = self._obj_geoms[j]
         sa, sb = f.shapes[a], self._obj_shapes[j]
-        if sa is not None and sb is not None and (sa[3] or sb[3]) and signed_distance(
-                sa[0], sa[1], sa[2], X_WB, X_BG, sb[0], sb[1], sb[2], X_WO, X_OG,
-                out) == STATUS_OK:
-            return out[0]
-        g = f.geom_ids[a]
         if sa is not None and sb is not None and (sa[3] or sb[3]):
+            if signed_distance(sa[0], sa[1], sa[2], X_WB, X_BG, sb[0], sb[1], sb[2], X_WO,
+                               X_OG, out) == STATUS_OK:
+                return out[0]
             self.witness_fallbacks += 1
+        g = f.geom_ids[a]
         r = query.ComputeSignedDistancePairClosestPoints(g, o)
         kernels.witness_points(X_WB, X_BG, X_WO, X_OG, r.p_ACa, r.p_BCb, r.nhat_BA_W,
                                r.id_A == g, out[1:4], out[4:7], out[7:10])
