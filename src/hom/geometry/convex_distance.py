@@ -171,14 +171,24 @@ def _closest_segment(W, i0, i1, lam, idx) -> int:
     ee = e0 * e0 + e1 * e1 + e2 * e2
     t = -(W[i0, 0] * e0 + W[i0, 1] * e1 + W[i0, 2] * e2) / ee if ee > 0.0 else 0.0
     if t <= 0.0:
-        idx[0] = i0
-        lam[0] = 1.0
-        return 1
+        return _vertex(idx, lam, i0)
     if t >= 1.0:
-        idx[0] = i1
-        lam[0] = 1.0
-        return 1
-    idx[0], idx[1] = i0, i1
+        return _vertex(idx, lam, i1)
+    return _edge(idx, lam, i0, i1, t)
+
+
+@njit(cache=True, error_model="numpy")
+def _vertex(idx, lam, i) -> int:
+    """The closest point is vertex ``i``."""
+    idx[0] = i
+    lam[0] = 1.0
+    return 1
+
+
+@njit(cache=True, error_model="numpy")
+def _edge(idx, lam, i, j, t) -> int:
+    """The closest point is ``(1 - t) W[i] + t W[j]``."""
+    idx[0], idx[1] = i, j
     lam[0], lam[1] = 1.0 - t, t
     return 2
 
@@ -192,45 +202,27 @@ def _closest_triangle(W, i0, i1, i2, lam, idx) -> int:
     c = W[i2]
     ab = b - a
     ac = c - a
-    ap = -a
-    d1 = _dot(ab, ap)
-    d2 = _dot(ac, ap)
-    if d1 <= 0.0 and d2 <= 0.0:
-        idx[0] = i0
-        lam[0] = 1.0
-        return 1
-    bp = -b
-    d3 = _dot(ab, bp)
-    d4 = _dot(ac, bp)
-    if d3 >= 0.0 and d4 <= d3:
-        idx[0] = i1
-        lam[0] = 1.0
-        return 1
+    d1 = -_dot(ab, a)
+    d2 = -_dot(ac, a)
+    if d1 <= 0.0 and d2 <= 0.0:  # the region of vertex a
+        return _vertex(idx, lam, i0)
+    d3 = -_dot(ab, b)
+    d4 = -_dot(ac, b)
+    if d3 >= 0.0 and d4 <= d3:  # of b
+        return _vertex(idx, lam, i1)
     vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        t = d1 / (d1 - d3)
-        idx[0], idx[1] = i0, i1
-        lam[0], lam[1] = 1.0 - t, t
-        return 2
-    cp = -c
-    d5 = _dot(ab, cp)
-    d6 = _dot(ac, cp)
-    if d6 >= 0.0 and d5 <= d6:
-        idx[0] = i2
-        lam[0] = 1.0
-        return 1
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # of the edge ab
+        return _edge(idx, lam, i0, i1, d1 / (d1 - d3))
+    d5 = -_dot(ab, c)
+    d6 = -_dot(ac, c)
+    if d6 >= 0.0 and d5 <= d6:  # of c
+        return _vertex(idx, lam, i2)
     vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        t = d2 / (d2 - d6)
-        idx[0], idx[1] = i0, i2
-        lam[0], lam[1] = 1.0 - t, t
-        return 2
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # of ac
+        return _edge(idx, lam, i0, i2, d2 / (d2 - d6))
     va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        idx[0], idx[1] = i1, i2
-        lam[0], lam[1] = 1.0 - t, t
-        return 2
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # of bc
+        return _edge(idx, lam, i1, i2, (d4 - d3) / ((d4 - d3) + (d5 - d6)))
     den = va + vb + vc
     if not den > 0.0:  # degenerate (flat) triangle: its best edge
         return _closest_segment(W, i0, i2, lam, idx) if _dot(ac, ac) >= _dot(ab, ab) \
