@@ -494,7 +494,8 @@ def signed_distance(kA, VA, prmA, X_WBa, X_BaG, kB, VB, prmB, X_WBb, X_BbG, out)
 
     ``out`` gets ``[d, p_A (3), p_B (3), nhat_BA (3)]`` in the world (the module's
     conventions). Returns ``STATUS_OK``, or ``STATUS_FAILED`` for a case it cannot settle
-    (``out`` is then undefined).
+    (``out`` is then undefined). A longer ``out`` (12) also gets, for overlapping cores,
+    EPA's vertex count and its failure code (``-k`` m, 0 if it settled): diagnostics.
     """
     RmA = np.empty((3, 3))
     tA = np.empty(3)
