@@ -73,6 +73,11 @@ class ConvexShape:
     def params(self) -> np.ndarray:
         return np.array([self.R, self.h, self.r])
 
+    @property
+    def curved(self) -> bool:
+        """A cylinder, or a core swept by a ball (a sphere, a capsule)."""
+        return self.kind == KIND_CYLINDER or self.r > 0.0
+
 
 def shape_from_drake(shape) -> ConvexShape | None:
     """The :class:`ConvexShape` of a Drake shape as Drake's distance queries see it (a
@@ -313,74 +318,71 @@ def _face(Wv, F, N, D, f, i, j, k) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
+def _leaves_hull(Wv, n, w, e, nrm) -> bool:
+    """Whether ``w`` leaves the affine hull of the simplex ``Wv[:n]`` (a point, a segment
+    along ``e``, a triangle across the unit ``nrm``): the blow-up's test."""
+    x = w - Wv[0]
+    if n == 1:
+        return _dot(x, x) > 1e-18
+    if n == 2:
+        c = np.cross(x, e)
+        return _dot(c, c) > 1e-18 * _dot(e, e)
+    return abs(_dot(x, nrm)) > 1e-12
+
+
+@njit(cache=True, error_model="numpy")
 def _epa(kA, VA, RA, hA, RmA, tA, kB, VB, RB, hB, RmB, tB, W, A, B, n, out_a, out_b,
          out_n, diag) -> float:
     """Penetration depth of the cores (EPA from GJK's simplex ``W[:n]``, which holds the
     origin; the arrays sized ``_MAXV``); the deepest points into ``out_a``, ``out_b`` and
-    the outward normal of ``A - B``
-    at its boundary point closest to the origin into ``out_n``. A negative number (-1 m or
+    the outward normal of ``A - B`` at its boundary point closest to the origin into
+    ``out_n``. A negative number (-1 m or
     less: which test failed) if it cannot settle; the polytope's vertex count in
     ``diag[0]``."""
     Wv, Av, Bv = W, A, B  # (_MAXV, 3): GJK's simplex in the first n rows
     a = np.empty(3)
     b = np.empty(3)
     w = np.empty(3)
-    d = np.empty(3)
-    # Blow a lower-dimensional simplex up to a tetrahedron (the cores touch or just overlap).
+    # Blow a lower-dimensional simplex up to a tetrahedron (the cores touch or just overlap):
+    # per dimension, the first of a few directions whose support leaves the simplex's hull.
     axes = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0],
                      [0, 0, -1.0]])
-    if n == 1:
-        for q in range(6):
-            _minkowski(kA, VA, RA, hA, RmA, tA, kB, VB, RB, hB, RmB, tB, axes[q], a, b, w)
-            e = w - Wv[0]
-            if _dot(e, e) > 1e-18:
-                Wv[1], Av[1], Bv[1] = w, a, b
-                n = 2
+    e = np.zeros(3)
+    nrm = np.zeros(3)
+    while n < 4:
+        if n == 1:
+            dirs = axes
+        elif n == 2:  # around the segment
+            e = Wv[1] - Wv[0]
+            q = 0
+            if abs(e[1]) < abs(e[q]):
+                q = 1
+            if abs(e[2]) < abs(e[q]):
+                q = 2
+            u1 = np.cross(e, axes[2 * q])
+            u1 /= math.sqrt(_dot(u1, u1))
+            u2 = np.cross(e, u1)
+            u2 /= math.sqrt(_dot(u2, u2))
+            dirs = np.empty((4, 3))
+            dirs[0], dirs[1], dirs[2], dirs[3] = u1, u2, -u1, -u2
+        else:  # across the triangle
+            nrm = np.cross(Wv[1] - Wv[0], Wv[2] - Wv[0])
+            nn = math.sqrt(_dot(nrm, nrm))
+            if not nn > 1e-30:
+                return -3.0
+            nrm /= nn
+            dirs = np.empty((2, 3))
+            dirs[0], dirs[1] = nrm, -nrm
+        grown = False
+        for q in range(dirs.shape[0]):
+            _minkowski(kA, VA, RA, hA, RmA, tA, kB, VB, RB, hB, RmB, tB, dirs[q], a, b, w)
+            if _leaves_hull(Wv, n, w, e, nrm):
+                Wv[n], Av[n], Bv[n] = w, a, b
+                grown = True
                 break
-        if n < 2:
-            return -1.0
-    if n == 2:
-        e = Wv[1] - Wv[0]
-        q = 0
-        if abs(e[1]) < abs(e[q]):
-            q = 1
-        if abs(e[2]) < abs(e[q]):
-            q = 2
-        u1 = np.cross(e, axes[2 * q])
-        u1 /= math.sqrt(_dot(u1, u1))
-        u2 = np.cross(e, u1)
-        u2 /= math.sqrt(_dot(u2, u2))
-        for s in range(4):
-            c, sn = (1.0, 0.0) if s == 0 else (0.0, 1.0) if s == 1 else \
-                (-1.0, 0.0) if s == 2 else (0.0, -1.0)
-            for i in range(3):
-                d[i] = c * u1[i] + sn * u2[i]
-            _minkowski(kA, VA, RA, hA, RmA, tA, kB, VB, RB, hB, RmB, tB, d, a, b, w)
-            x = np.cross(w - Wv[0], e)
-            if _dot(x, x) > 1e-18 * _dot(e, e):
-                Wv[2], Av[2], Bv[2] = w, a, b
-                n = 3
-                break
-        if n < 3:
-            return -2.0
-    if n == 3:
-        nrm = np.cross(Wv[1] - Wv[0], Wv[2] - Wv[0])
-        nn = math.sqrt(_dot(nrm, nrm))
-        if not nn > 1e-30:
-            return -3.0
-        nrm /= nn
-        ok = False
-        for s in (1.0, -1.0):
-            for i in range(3):
-                d[i] = s * nrm[i]
-            _minkowski(kA, VA, RA, hA, RmA, tA, kB, VB, RB, hB, RmB, tB, d, a, b, w)
-            if abs(_dot(w - Wv[0], nrm)) > 1e-12:
-                Wv[3], Av[3], Bv[3] = w, a, b
-                ok = True
-                break
-        if not ok:
-            return -4.0
-        n = 4
+        if not grown:
+            return -1.0 if n == 1 else -2.0 if n == 2 else -4.0
+        n += 1
     F = np.empty((_MAXF, 3), dtype=np.int64)
     N = np.empty((_MAXF, 3))
     D = np.empty(_MAXF)

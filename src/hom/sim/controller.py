@@ -59,7 +59,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from hom.commands import Command, Observation, Timeline
 from hom.errors import HomError
 from hom.gcf import SEP, gcf_from_witness
-from hom.geometry.convex_distance import KIND_CYLINDER, STATUS_OK, shape_from_drake, signed_distance
+from hom.geometry.convex_distance import STATUS_OK, shape_from_drake, signed_distance
 from hom.planner import STATUS_OPTIMAL, FingerPlanner, PlannerWeights
 from hom.sim import controller_kernels as kernels
 from hom.sim.contact_message import ContactMessageReader, ContactOwners, message_model
@@ -229,13 +229,13 @@ def _bounding_sphere(shape, X_BG: np.ndarray) -> np.ndarray:
 
 def _shape_args(shape) -> tuple | None:
     """A collision shape's arguments to :func:`hom.geometry.convex_distance.signed_distance`
-    (kind, core vertices, [R, h, r]) and whether it is curved (a cylinder, or a core swept
-    by a ball: a sphere, a capsule), or None for a shape the kernel does not model."""
+    (kind, core vertices, [R, h, r]) and whether it is curved
+    (:attr:`~hom.geometry.convex_distance.ConvexShape.curved`), or None for a shape the
+    kernel does not model."""
     c = shape_from_drake(shape)
     if c is None:
         return None
-    curved = c.kind == KIND_CYLINDER or c.r > 0.0
-    return (c.kind, np.ascontiguousarray(c.V, dtype=float), c.params, curved)
+    return (c.kind, np.ascontiguousarray(c.V, dtype=float), c.params, c.curved)
 
 
 class HomController(LeafSystem):
